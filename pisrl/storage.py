@@ -140,7 +140,7 @@ def check_seed(seed) -> int:
 # Provenance
 # ---------------------------------------------------------------------------------------------
 def code_version() -> str:
-    """A hash of the package's source files: results are keyed by it, so a code change recomputes."""
+    """A hash of the package's source files; results are keyed by it (a code change recomputes)."""
     h = hashlib.sha256()
     for f in sorted(PACKAGE_ROOT.rglob("*")):
         if f.suffix in {".py", ".json"} and "__pycache__" not in f.parts:
