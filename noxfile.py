@@ -1,0 +1,110 @@
+"""Nox sessions for pisrl: tests, benchmarks, lint, citation, and the figures.
+
+Every session builds its own virtual environment from the interpreter that runs
+nox (Python >= 3.11); nox never downloads an interpreter.
+
+    nox -s tests      # the test suite (not slow, not bench)
+    nox -s slow       # the long-running tests
+    nox -s bench      # speed measurements, saved under .benchmarks/
+    nox -s lint       # ruff check and ruff format --check
+    nox -s citation   # validate CITATION.cff against the CFF 1.2.0 schema
+    nox -s figures    # the main job: rebuild the paper's figures
+    nox -s smoke      # the figures pipeline at smoke-test size (for CI)
+
+Arguments after ``--`` go to pytest or to ``python -m pisrl.replicate``,
+e.g. ``nox -s tests -- -x -k teacher``.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import nox
+
+nox.needs_version = ">=2025.10.14"  # the first release with `download_python`
+nox.options.download_python = "never"
+nox.options.sessions = ["lint", "tests"]
+
+ROOT = Path(__file__).parent
+# None: build each venv from the interpreter that runs nox (any Python >= 3.11).
+PYTHON = None
+LINT_PATHS = ["pisrl", "tests", "replication", "noxfile.py"]
+RUFF = "ruff==0.17.7"
+CFFCONVERT = "cffconvert==2.0.0"
+# pytest exits with 5 when it collects no test; a marker selection may be empty.
+PYTEST_OK = [0, 5]
+
+
+@nox.session(python=PYTHON)
+def tests(session: nox.Session) -> None:
+    """Run the test suite without the slow and bench tests (the README's test command)."""
+    session.install(".[test]")
+    session.run("pytest", "-m", "not slow and not bench", *session.posargs, success_codes=PYTEST_OK)
+
+
+@nox.session(python=PYTHON)
+def slow(session: nox.Session) -> None:
+    """Run only the tests marked ``slow``."""
+    session.install(".[test]")
+    session.run("pytest", "-m", "slow", *session.posargs, success_codes=PYTEST_OK)
+
+
+@nox.session(python=PYTHON)
+def bench(session: nox.Session) -> None:
+    """Run the benchmarks (marked ``bench``) and save their JSON under ``.benchmarks/``."""
+    session.install(".[test]")
+    session.run(
+        "pytest",
+        "-m",
+        "bench",
+        "--benchmark-enable",
+        "--benchmark-only",
+        "--benchmark-autosave",
+        f"--benchmark-storage=file://{ROOT / '.benchmarks'}",
+        # With no benchmark selected, pytest-benchmark warns that it saves nothing, and
+        # `filterwarnings = ["error"]` would turn that into an internal error.
+        "-W",
+        "ignore:Not saving anything:pytest_benchmark.logger.PytestBenchmarkWarning",
+        *session.posargs,
+        success_codes=PYTEST_OK,
+    )
+
+
+@nox.session(python=PYTHON)
+def lint(session: nox.Session) -> None:
+    """Check the code with ruff: lint rules, then formatting."""
+    session.install(RUFF)
+    paths = [p for p in LINT_PATHS if (ROOT / p).exists()]
+    session.run("ruff", "check", *paths, *session.posargs)
+    session.run("ruff", "format", "--check", *paths)
+
+
+@nox.session(python=PYTHON)
+def citation(session: nox.Session) -> None:
+    """Validate CITATION.cff against the CFF 1.2.0 schema shipped inside cffconvert (offline)."""
+    session.install(CFFCONVERT)
+    session.run("cffconvert", "--validate", "--infile", str(ROOT / "CITATION.cff"))
+
+
+def _replicate(session: nox.Session, *args: str) -> None:
+    """Install the figures extra and run the replication pipeline ``python -m pisrl.replicate``.
+
+    This is the place to extend the main job: every step that rebuilding Figures 7-11
+    needs (computing the results, drawing the figures, writing
+    ``paper_figures/REPLICATION.md``) is run from here, so that ``nox -s figures`` on a
+    fresh machine does the whole job.
+    """
+    session.install(".[figures]")
+    session.run("python", "-m", "pisrl.replicate", *args, *session.posargs)
+
+
+@nox.session(python=PYTHON)
+def figures(session: nox.Session) -> None:
+    """The main job: rebuild the paper's Figures 7-11 (for now: the baseline score)."""
+    _replicate(session)
+
+
+@nox.session(python=PYTHON)
+def smoke(session: nox.Session) -> None:
+    """The figures pipeline with ``--profile smoke``: small and quick, for CI."""
+    _replicate(session, "--profile", "smoke")
