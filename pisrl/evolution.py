@@ -1,0 +1,766 @@
+"""The evolutionary comparator of Fig. 10: neuro-controllers evolved online, every candidate flown.
+
+The paper compares PI-SRL with the winner of the 2009 RL-Competition helicopter track (Martín H. &
+de Lope, EUROCAST 2009), "an evolutionary RL method ... to find a near optimal neuro-controller",
+which crashed a mean of 161 times, all early in learning (Sec. III, Fig. 10). Its operators are not
+in the paper, so this module is a learner *in that spirit*, with every choice documented below.
+
+Algorithm (one run, :func:`run`)
+--------------------------------
+A separable CMA-ES (Ros & Hansen 2008, "A simple modification in CMA-ES achieving linear time and
+space complexity") over the parameters θ of a small feed-forward controller. One generation:
+
+1. sample λ candidates  x_k = m + σ·D∘z_k,  z_k ~ N(0, I)       (D = √diag C)
+2. fly each candidate for one real episode of the MDP, with fresh gust normals, and log it
+   (return, crashed, steps); the episode's return is the candidate's fitness
+3. stop as soon as the steps flown reach the budget (the last episode is flown whole)
+4. rank the λ returns; the μ = ⌊λ/2⌋ best get the log-rank weights w_i
+5. m ← m + Σ w_i (x_i:λ − m)
+6. p_σ ← (1 − c_σ) p_σ + √(c_σ(2 − c_σ)μ_eff) · Σ w_i z_i:λ
+7. p_c ← (1 − c_c) p_c + h_σ √(c_c(2 − c_c)μ_eff) · Σ w_i D∘z_i:λ
+8. C ← (1 − c_1 − c_μ + (1 − h_σ)c_1c_c(2 − c_c)) C + c_1 p_c² + c_μ Σ w_i (D∘z_i:λ)²
+9. σ ← σ · exp((c_σ/d_σ)(‖p_σ‖/E‖N(0, I)‖ − 1))
+
+with Hansen's default constants, c_1 and c_μ multiplied by (n + 2)/3 for the diagonal model.
+
+The controller (Eq. ``a = W·x + b + V·tanh(U·x + c)``, ``x = o / OBS_BOUNDS``)
+----------------------------------------------------------------------------
+The 12 observations are divided by their bounds (±5, ±20, ±12.566, ±1), so every input lies in
+[−1, 1] and a single initial σ means the same for every weight. ``structure="full"`` evolves all
+48 weights of W; ``structure="baseline"`` only the 9 the teacher uses (:mod:`pisrl.teacher`).
+``hidden`` > 0 adds a tanh layer in parallel to the linear map (a one-hidden-layer network with a
+linear skip path). The teacher is exactly representable: W = TEACHER_W·diag(OBS_BOUNDS),
+b = TEACHER_B, V = 0.
+
+Choices, each a deviation from the 2009 winner (whose operators are not public to us)
+------------------------------------------------------------------------------------
+1. **Search: separable CMA-ES**, i.e. selection and Gaussian mutation whose per-weight step sizes
+   adapt, at linear cost in n, with the textbook default constants (nothing tuned here). It is
+   non-elitist: with a one-episode, noisy fitness an elitist strategy would keep a lucky
+   candidate for ever; the best candidate is kept aside instead (6).
+2. **Network: linear**, a = W·x + b on the 12 observations (``hidden=0``), because the teacher is
+   linear and the task is regulation about one trim point; a tanh hidden layer is available
+   (``hidden`` > 0) and not used in Fig. 10. From random weights all 48 weights evolve (no prior
+   knowledge of which inputs matter); from the teacher, the teacher's own 9 connections and the
+   4 biases (``structure=None`` picks these; either can be forced).
+3. **Population: λ = 4 + ⌊3 ln n⌋**, μ = ⌊λ/2⌋ (CMA-ES's defaults): 15 for the 52 parameters
+   of the full network, 11 for the teacher's 13.
+4. **Initialisation.** Random start: m₀ ~ N(0, 0.1²) per normalised weight and σ₀ = 0.1, the
+   scale of the teacher's smaller normalised weights (0.1–0.8), so that the first controllers are
+   random but rarely saturate the actions. Teacher start: m₀ = the teacher, σ₀ = 0.02, a few per
+   cent of its weights, a small neighbourhood of a controller that never crashes.
+5. **Fitness and budget.** Every candidate flies exactly one episode with fresh gusts and its
+   return is its fitness; every episode, crashed or not, counts against the step budget and is
+   logged, and a crash is counted exactly as PI-SRL's are (an episode that ends before its last
+   step).
+6. **The best controller** is the candidate with the highest single-episode return so far (the
+   earliest on ties); it, the final mean m and the teacher are evaluated greedily on the same
+   fresh episodes at the end.
+
+Randomness (SPEC 7)
+-------------------
+``np.random.SeedSequence(seed).spawn(4)`` gives, in this order:
+
+* ``init``       — the random start's initial weights (and the hidden layer's U at any start);
+* ``mutation``   — the z_k of every generation, ``standard_normal((λ, n))`` per generation;
+* ``gusts``      — the gust normals, ``standard_normal((steps, 6))`` per candidate, in the order the
+  candidates are flown, whether a generation is flown in one batch or one by one;
+* ``evaluation`` — the normals of the final greedy evaluations (the same episodes for the best
+  controller, the final mean and the teacher: common random numbers).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, fields
+from pathlib import Path
+from typing import Any
+
+import numba
+import numpy as np
+
+from pisrl import helicopter, mdps, storage
+from pisrl.helicopter import ACTION_SIZE, EPISODE_STEPS, OBS_BOUNDS, OBS_SIZE, STATE_SIZE
+from pisrl.teacher import TEACHER_B, TEACHER_W
+
+Progress = Callable[[int, float, int, int, int], Any]
+
+STARTS = ("random", "teacher")
+STRUCTURES = ("full", "baseline")
+#: Flat indices (row-major in the 4 × 12 W) of the weights the teacher uses.
+BASELINE_ENTRIES = tuple(int(i) for i in np.flatnonzero(TEACHER_W.ravel()))
+CHECKPOINT = "checkpoint.json"
+CURVE = "curve.npz"
+RESULT = "result.json"
+BEST = "best.npz"
+_FORMAT = 1
+
+
+# ---------------------------------------------------------------------------------------------
+# Configuration
+# ---------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class EvolutionConfig:
+    """Every parameter of one evolutionary run (validated on construction)."""
+
+    mdp: str = mdps.PAPER_MDP
+    """the MDP flown (a :mod:`pisrl.mdps` name); the paper's Fig. 10 uses 2009 training MDP 1"""
+    start: str = "random"
+    """"random" (no prior knowledge, the paper's description of the winner) or "teacher" (the mean
+    starts at the baseline's weights)"""
+    structure: str | None = None
+    """"full" (all 48 weights of W evolve) or "baseline" (only the 9 the teacher uses); None:
+    "full" from a random start (no prior knowledge of which inputs matter), "baseline" from the
+    teacher (the teacher's own network as the starting point)"""
+    hidden: int = 0
+    """tanh hidden units in parallel to the linear map (0: the baseline's linear structure)"""
+    population: int | None = None
+    """λ, candidates per generation; None: CMA-ES's default 4 + ⌊3 ln n⌋ for n parameters"""
+    sigma0: float | None = None
+    """initial step size σ in normalised-weight units; None: 0.02 from the teacher (a small
+    neighbourhood of a controller that never crashes), init_scale from a random start"""
+    init_scale: float = 0.1
+    """standard deviation of the random start's initial weights (and of U at any start)"""
+    budget_steps: int = 6_000_000
+    """simulator steps of learning (crashed episodes are short: the budget is not an episode
+    count); the competition's and PI-SRL's budget (1 000 full episodes)"""
+    episode_steps: int = EPISODE_STEPS
+    """control steps of an uncrashed episode; the competition's 6000 (shorter only for tests)"""
+    final_episodes: int = 100
+    """the final return is the mean return of the last this-many learning episodes"""
+    eval_episodes: int = 100
+    """fresh seeded episodes of the final greedy evaluation of the best controller"""
+    checkpoint_every: int = 100
+    """episodes between checkpoints (written at the next generation boundary)"""
+    batched: bool = False
+    """fly a generation's candidates in one parallel kernel call instead of one by one (the same
+    numbers either way); off by default: the figures run one learner per core already, and on this
+    2-core machine one by one was as fast or faster even for a lone run (``tests/bench``)"""
+    full_altitude: bool = False
+    """add the |p_D| > 20 crash test (helicopter.md §7); the competition's test is without it"""
+
+    def __post_init__(self):
+        if self.mdp not in mdps.mdp_names():
+            raise ValueError(f"mdp must be one of {mdps.mdp_names()}, got {self.mdp!r}")
+        if self.start not in STARTS:
+            raise ValueError(f"start must be one of {STARTS}, got {self.start!r}")
+        if self.structure is not None and self.structure not in STRUCTURES:
+            raise ValueError(
+                f"structure must be None or one of {STRUCTURES}, got {self.structure!r}"
+            )
+        _check_int("hidden", self.hidden, 0, 64)
+        if self.population is not None:
+            _check_int("population", self.population, 2, 10_000)
+        if self.sigma0 is not None:
+            _check_float("sigma0", self.sigma0, 0.0, 10.0)
+        _check_float("init_scale", self.init_scale, 0.0, 10.0)
+        _check_int("budget_steps", self.budget_steps, 1, 10**12)
+        _check_int("episode_steps", self.episode_steps, 1, EPISODE_STEPS)
+        _check_int("final_episodes", self.final_episodes, 1, 10**9)
+        _check_int("eval_episodes", self.eval_episodes, 1, 100_000)
+        _check_int("checkpoint_every", self.checkpoint_every, 1, 10**9)
+        for name in ("batched", "full_altitude"):
+            if not isinstance(getattr(self, name), bool):
+                raise ValueError(f"{name} must be True or False, got {getattr(self, name)!r}")
+
+    @property
+    def network(self) -> str:
+        """The structure actually used ("full" or "baseline")."""
+        if self.structure is not None:
+            return self.structure
+        return "baseline" if self.start == "teacher" else "full"
+
+    @property
+    def n_params(self) -> int:
+        """n, the length of θ."""
+        n_lin = 48 if self.network == "full" else len(BASELINE_ENTRIES)
+        return n_lin + ACTION_SIZE + self.hidden * (OBS_SIZE + 1 + ACTION_SIZE)
+
+    @property
+    def lam(self) -> int:
+        """λ, the population size actually used."""
+        if self.population is not None:
+            return self.population
+        return 4 + int(3 * math.log(self.n_params))
+
+    @property
+    def initial_sigma(self) -> float:
+        if self.sigma0 is not None:
+            return self.sigma0
+        return 0.02 if self.start == "teacher" else self.init_scale
+
+    def to_dict(self) -> dict:
+        """The parameters as JSON types (the run's identity in its saved files)."""
+        return storage.to_jsonable(asdict(self))
+
+    @classmethod
+    def from_dict(cls, d) -> EvolutionConfig:
+        names = {f.name for f in fields(cls)}
+        unknown = sorted(set(d) - names)
+        if unknown:
+            raise ValueError(
+                f"unknown EvolutionConfig parameters {unknown}; known: {sorted(names)}"
+            )
+        return cls(**d)
+
+
+def _check_int(name, value, lo, hi):
+    if isinstance(value, bool) or not isinstance(value, int | np.integer):
+        raise ValueError(f"{name} must be an integer in [{lo}, {hi}], got {value!r}")
+    if not lo <= value <= hi:
+        raise ValueError(f"{name} must be in [{lo}, {hi}], got {value}")
+
+
+def _check_float(name, value, lo, hi):
+    if isinstance(value, bool) or not isinstance(value, int | float | np.floating | np.integer):
+        raise ValueError(f"{name} must be a number in ({lo}, {hi}], got {value!r}")
+    if not (math.isfinite(value) and lo < value <= hi):
+        raise ValueError(f"{name} must be in ({lo}, {hi}], got {value!r}")
+
+
+#: The two starts of Fig. 10: from no prior knowledge (all 48 weights and 4 biases, λ = 15) and
+#: from the teacher's weights on the teacher's own structure (its 9 weights and 4 biases, λ = 11,
+#: σ₀ = 0.02). Every other parameter is the default.
+FIG10_CONFIGS = {
+    "random": EvolutionConfig(start="random"),
+    "teacher": EvolutionConfig(start="teacher"),
+}
+
+
+# ---------------------------------------------------------------------------------------------
+# The controller: θ ↔ (W, b, U, c, V)
+# ---------------------------------------------------------------------------------------------
+class Layout:
+    """Where each part of the controller lies in θ (array contract of the compiled kernel)."""
+
+    def __init__(self, structure: str, hidden: int):
+        entries = range(48) if structure == "full" else BASELINE_ENTRIES
+        #: flat indices into the row-major 4 × 12 W of θ's first ``n_lin`` values
+        self.linear = np.array(entries, dtype=np.int64)
+        self.hidden = int(hidden)
+        self.n_lin = len(self.linear)
+        self.size = self.n_lin + ACTION_SIZE + self.hidden * (OBS_SIZE + 1 + ACTION_SIZE)
+
+    def split(self, theta: np.ndarray) -> dict[str, np.ndarray]:
+        """The controller's arrays W (4, 12), b (4,), U (h, 12), c (h,), V (4, h) from θ (n,)."""
+        theta = np.asarray(theta, dtype=np.float64)
+        if theta.shape != (self.size,):
+            raise ValueError(f"theta must have shape ({self.size},), got {theta.shape}")
+        W = np.zeros(ACTION_SIZE * OBS_SIZE)
+        W[self.linear] = theta[: self.n_lin]
+        i = self.n_lin
+        b = theta[i : i + ACTION_SIZE]
+        i += ACTION_SIZE
+        h = self.hidden
+        U = theta[i : i + h * OBS_SIZE].reshape(h, OBS_SIZE)
+        i += h * OBS_SIZE
+        c = theta[i : i + h]
+        i += h
+        V = theta[i : i + ACTION_SIZE * h].reshape(ACTION_SIZE, h)
+        return {"W": W.reshape(ACTION_SIZE, OBS_SIZE), "b": b, "U": U, "c": c, "V": V}
+
+    def teacher(self, rng: np.random.Generator, init_scale: float) -> np.ndarray:
+        """θ of the teacher in normalised inputs, with V = 0 (U from ``rng`` when h > 0)."""
+        theta = np.zeros(self.size)
+        theta[: self.n_lin] = (TEACHER_W * OBS_BOUNDS[None, :]).ravel()[self.linear]
+        theta[self.n_lin : self.n_lin + ACTION_SIZE] = TEACHER_B
+        if self.hidden:
+            i = self.n_lin + ACTION_SIZE
+            theta[i : i + self.hidden * OBS_SIZE] = init_scale * rng.standard_normal(
+                self.hidden * OBS_SIZE
+            )
+        return theta
+
+
+def initial_mean(config: EvolutionConfig, rng: np.random.Generator) -> np.ndarray:
+    """m₀: N(0, init_scale²) weights (random start) or the teacher (teacher start)."""
+    layout = Layout(config.network, config.hidden)
+    if config.start == "teacher":
+        return layout.teacher(rng, config.init_scale)
+    return config.init_scale * rng.standard_normal(layout.size)
+
+
+@numba.njit(cache=True)
+def _episode(theta, linear, hidden, wind, normals, steps, full_altitude):
+    """One episode of the controller θ (Eq. above); returns (return, steps flown, crashed)."""
+    n_lin = linear.shape[0]
+    W = np.zeros(ACTION_SIZE * OBS_SIZE)
+    for k in range(n_lin):
+        W[linear[k]] = theta[k]
+    i_b = n_lin
+    i_u = i_b + ACTION_SIZE
+    i_c = i_u + hidden * OBS_SIZE
+    i_v = i_c + hidden
+    inv_bounds = 1.0 / OBS_BOUNDS
+    state = np.zeros(STATE_SIZE)
+    state[12] = 1.0
+    obs = np.zeros(OBS_SIZE)
+    x = np.zeros(OBS_SIZE)
+    act = np.zeros(ACTION_SIZE)
+    z = np.zeros(max(hidden, 1))
+    helicopter.observe(state, obs)
+    total = 0.0
+    for t in range(steps):
+        for j in range(OBS_SIZE):
+            x[j] = obs[j] * inv_bounds[j]
+        for u in range(hidden):
+            acc = theta[i_c + u]
+            for j in range(OBS_SIZE):
+                acc += theta[i_u + u * OBS_SIZE + j] * x[j]
+            z[u] = math.tanh(acc)
+        for a in range(ACTION_SIZE):
+            acc = theta[i_b + a]
+            for j in range(OBS_SIZE):
+                acc += W[a * OBS_SIZE + j] * x[j]
+            for u in range(hidden):
+                acc += theta[i_v + a * hidden + u] * z[u]
+            act[a] = acc
+        crashed = helicopter.control_step(state, t, act, normals[t], wind, full_altitude)
+        helicopter.observe(state, obs)
+        total += helicopter.step_reward(state, t + 1, crashed)
+        if crashed:
+            return total, t + 1, True
+    return total, steps, False
+
+
+@numba.njit(cache=True, parallel=True)
+def _episodes(thetas, linear, hidden, wind, normals, steps, full_altitude, returns, lengths, hit):
+    """:func:`_episode` for every row of ``thetas`` (E, n) with ``normals[e]``, in parallel."""
+    for e in numba.prange(thetas.shape[0]):
+        r, n, c = _episode(thetas[e], linear, hidden, wind, normals[e], steps, full_altitude)
+        returns[e] = r
+        lengths[e] = n
+        hit[e] = c
+
+
+def fly(
+    thetas: np.ndarray,
+    layout: Layout,
+    wind: np.ndarray,
+    normals: np.ndarray,
+    *,
+    full_altitude: bool = False,
+) -> helicopter.BatchResult:
+    """Fly controller e of ``thetas`` (E, n) once with ``normals[e]`` (E, steps, 6), in parallel.
+
+    Each episode's numbers depend only on its own θ and normals, never on the batch.
+    """
+    thetas = np.ascontiguousarray(thetas, dtype=np.float64)
+    normals = np.ascontiguousarray(normals, dtype=np.float64)
+    if thetas.ndim != 2 or thetas.shape[1] != layout.size:
+        raise ValueError(f"thetas must have shape (E, {layout.size}), got {thetas.shape}")
+    if normals.ndim != 3 or normals.shape[0] != len(thetas) or normals.shape[2] != 6:
+        raise ValueError(f"normals must have shape ({len(thetas)}, steps, 6), got {normals.shape}")
+    steps = normals.shape[1]
+    if not 1 <= steps <= EPISODE_STEPS:
+        raise ValueError(f"normals must hold 1 to {EPISODE_STEPS} steps, got {steps}")
+    if not np.all(np.isfinite(thetas)):
+        raise ValueError("thetas must be finite")
+    n = len(thetas)
+    out = helicopter.BatchResult(np.zeros(n), np.zeros(n, np.int64), np.zeros(n, np.bool_))
+    _episodes(thetas, layout.linear, layout.hidden, wind, normals, steps, full_altitude, *out)
+    return out
+
+
+def fly_one(theta, layout: Layout, wind, normals, *, full_altitude: bool = False):
+    """One episode of θ with ``normals`` (steps, 6), serially: (return, steps, crashed)."""
+    theta = np.ascontiguousarray(theta, dtype=np.float64)
+    normals = np.ascontiguousarray(normals, dtype=np.float64)
+    r, n, c = _episode(
+        theta, layout.linear, layout.hidden, wind, normals, len(normals), full_altitude
+    )
+    return float(r), int(n), bool(c)
+
+
+# ---------------------------------------------------------------------------------------------
+# Separable CMA-ES (steps 4–9 of the module docstring)
+# ---------------------------------------------------------------------------------------------
+class SepCMA:
+    """The search distribution N(m, σ² diag C) and its evolution paths."""
+
+    def __init__(self, mean: np.ndarray, sigma: float, lam: int):
+        n = len(mean)
+        self.n, self.lam = n, lam
+        self.mu = lam // 2
+        w = math.log(self.mu + 0.5) - np.log(np.arange(1, self.mu + 1))
+        self.weights = w / w.sum()
+        self.mu_eff = 1.0 / float(np.sum(self.weights**2))
+        mu_eff = self.mu_eff
+        self.c_sigma = (mu_eff + 2.0) / (n + mu_eff + 5.0)
+        self.d_sigma = (
+            1.0 + 2.0 * max(0.0, math.sqrt((mu_eff - 1.0) / (n + 1.0)) - 1.0) + self.c_sigma
+        )
+        self.c_c = (4.0 + mu_eff / n) / (n + 4.0 + 2.0 * mu_eff / n)
+        c_1 = 2.0 / ((n + 1.3) ** 2 + mu_eff)
+        c_mu = min(1.0 - c_1, 2.0 * (mu_eff - 2.0 + 1.0 / mu_eff) / ((n + 2.0) ** 2 + mu_eff))
+        sep = (n + 2.0) / 3.0
+        self.c_1 = min(1.0, sep * c_1)
+        self.c_mu = min(1.0 - self.c_1, sep * c_mu)
+        self.chi_n = math.sqrt(n) * (1.0 - 1.0 / (4.0 * n) + 1.0 / (21.0 * n * n))
+        self.mean = np.array(mean, dtype=np.float64)
+        self.sigma = float(sigma)
+        self.C = np.ones(n)
+        self.p_sigma = np.zeros(n)
+        self.p_c = np.zeros(n)
+        self.generation = 0
+
+    def ask(self, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+        """Step 1: z (λ, n) from ``rng`` and the candidates x = m + σ·√C∘z."""
+        z = rng.standard_normal((self.lam, self.n))
+        return z, self.mean + self.sigma * np.sqrt(self.C) * z
+
+    def tell(self, z: np.ndarray, returns: np.ndarray) -> None:
+        """Steps 4–9, from the z of :meth:`ask` and the candidates' returns (higher is better)."""
+        order = np.argsort(-returns, kind="stable")[: self.mu]
+        d = np.sqrt(self.C)
+        z_w = self.weights @ z[order]
+        y = d * z[order]
+        y_w = self.weights @ y
+        self.mean = self.mean + self.sigma * y_w
+        cs = self.c_sigma
+        self.p_sigma = (1.0 - cs) * self.p_sigma + math.sqrt(cs * (2.0 - cs) * self.mu_eff) * z_w
+        self.generation += 1
+        norm_ps = float(np.linalg.norm(self.p_sigma))
+        corr = math.sqrt(1.0 - (1.0 - cs) ** (2 * self.generation))
+        h_sigma = 1.0 if norm_ps / corr < (1.4 + 2.0 / (self.n + 1.0)) * self.chi_n else 0.0
+        cc = self.c_c
+        self.p_c = (1.0 - cc) * self.p_c + h_sigma * math.sqrt(cc * (2.0 - cc) * self.mu_eff) * y_w
+        keep = 1.0 - self.c_1 - self.c_mu + (1.0 - h_sigma) * self.c_1 * cc * (2.0 - cc)
+        self.C = keep * self.C + self.c_1 * self.p_c**2 + self.c_mu * (self.weights @ y**2)
+        self.sigma *= math.exp((cs / self.d_sigma) * (norm_ps / self.chi_n - 1.0))
+
+    def state(self) -> dict:
+        return {
+            "mean": self.mean.tolist(),
+            "sigma": self.sigma,
+            "C": self.C.tolist(),
+            "p_sigma": self.p_sigma.tolist(),
+            "p_c": self.p_c.tolist(),
+            "generation": self.generation,
+        }
+
+    def restore(self, s: dict) -> None:
+        self.mean = np.array(s["mean"], dtype=np.float64)
+        self.sigma = float(s["sigma"])
+        self.C = np.array(s["C"], dtype=np.float64)
+        self.p_sigma = np.array(s["p_sigma"], dtype=np.float64)
+        self.p_c = np.array(s["p_c"], dtype=np.float64)
+        self.generation = int(s["generation"])
+
+
+# ---------------------------------------------------------------------------------------------
+# A run
+# ---------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class EvolutionResult:
+    """The summary of a finished run (``result.json``); the arrays are in the run's folder."""
+
+    out_dir: Path
+    episodes: int
+    generations: int
+    steps_done: int
+    crashes: int
+    crash_episodes: tuple[int, ...]
+    final_return: float
+    best_return: float
+    best_eval_mean: float
+    best_eval_crashes: int
+    teacher_eval_mean: float
+    wall_time_s: float | None
+    """seconds this run computed (summed over resumptions); None when read back finished"""
+    summary: dict
+
+    @classmethod
+    def from_summary(
+        cls, out_dir: Path, s: dict, wall_time_s: float | None = None
+    ) -> EvolutionResult:
+        return cls(
+            out_dir=Path(out_dir),
+            episodes=s["episodes"],
+            generations=s["generations"],
+            steps_done=s["steps_done"],
+            crashes=s["crashes"],
+            crash_episodes=tuple(s["crash_episodes"]),
+            final_return=s["final_return"],
+            best_return=s["best"]["return"],
+            best_eval_mean=s["best"]["evaluation"]["mean"],
+            best_eval_crashes=s["best"]["evaluation"]["crashes"],
+            teacher_eval_mean=s["teacher_evaluation"]["mean"],
+            wall_time_s=wall_time_s,
+            summary=s,
+        )
+
+    def curve(self) -> dict[str, np.ndarray]:
+        """The per-episode arrays of ``curve.npz``."""
+        return storage.load_npz(self.out_dir / CURVE, ("returns", "crashed", "steps"), "curve")
+
+
+@dataclass
+class _RunState:
+    """Everything a run carries from one generation to the next (the checkpoint's content).
+
+    The next generation's population is sampled from ``es`` and the mutation generator, so the
+    search distribution is the population's whole state between generations.
+    """
+
+    es: SepCMA
+    mutation: np.random.Generator
+    gusts: np.random.Generator
+    log: dict[str, list]
+    per_generation: dict[str, list]
+    best: dict
+    steps_done: int = 0
+    crashes: int = 0
+    wall_time_s: float = 0.0
+
+    LOG_KEYS = ("returns", "crashed", "steps", "generation", "candidate")
+
+    @property
+    def episodes(self) -> int:
+        return len(self.log["returns"])
+
+    @classmethod
+    def fresh(cls, config: EvolutionConfig, children) -> _RunState:
+        init_ss, mutation_ss, gusts_ss, _ = children
+        mean = initial_mean(config, np.random.default_rng(init_ss))
+        return cls(
+            es=SepCMA(mean, config.initial_sigma, config.lam),
+            mutation=np.random.default_rng(mutation_ss),
+            gusts=np.random.default_rng(gusts_ss),
+            log={k: [] for k in cls.LOG_KEYS},
+            per_generation={"sigma": [], "mean_return": []},
+            best={"theta": mean.copy(), "return": -math.inf, "episode": -1},
+        )
+
+    def to_json(self) -> dict:
+        return {
+            "es": self.es.state(),
+            "generators": {
+                "mutation": storage.generator_state(self.mutation),
+                "gusts": storage.generator_state(self.gusts),
+            },
+            "log": self.log,
+            "per_generation": self.per_generation,
+            "best": {**self.best, "theta": self.best["theta"].tolist()},
+            "steps_done": self.steps_done,
+            "crashes": self.crashes,
+            "wall_time_s": self.wall_time_s,
+        }
+
+    @classmethod
+    def from_json(cls, config: EvolutionConfig, d: dict) -> _RunState:
+        es = SepCMA(np.array(d["es"]["mean"]), d["es"]["sigma"], config.lam)
+        es.restore(d["es"])
+        return cls(
+            es=es,
+            mutation=storage.restore_generator(d["generators"]["mutation"]),
+            gusts=storage.restore_generator(d["generators"]["gusts"]),
+            log={k: list(d["log"][k]) for k in cls.LOG_KEYS},
+            per_generation={k: list(v) for k, v in d["per_generation"].items()},
+            best={**d["best"], "theta": np.array(d["best"]["theta"], dtype=np.float64)},
+            steps_done=int(d["steps_done"]),
+            crashes=int(d["crashes"]),
+            wall_time_s=float(d["wall_time_s"]),
+        )
+
+    def add(self, theta, ret: float, steps: int, crashed: bool, candidate: int) -> None:
+        """Log one flown episode; keep the best candidate (strictly higher return replaces)."""
+        for k, v in zip(
+            self.LOG_KEYS,
+            (float(ret), bool(crashed), int(steps), self.es.generation, candidate),
+            strict=True,
+        ):
+            self.log[k].append(v)
+        self.steps_done += int(steps)
+        self.crashes += bool(crashed)
+        if ret > self.best["return"]:
+            self.best = {"theta": theta.copy(), "return": float(ret), "episode": self.episodes - 1}
+
+
+def _identity(config: EvolutionConfig, seed: int) -> dict:
+    return {"format": _FORMAT, "config": config.to_dict(), "seed": seed}
+
+
+def _check_identity(saved: dict, identity: dict, path: Path) -> None:
+    for key in ("format", "config", "seed"):
+        if saved.get(key) != identity[key]:
+            raise ValueError(
+                f"{path} holds a run with a different {key} ({saved.get(key)!r}, asked for "
+                f"{identity[key]!r}); use another out_dir or delete it"
+            )
+
+
+def _evaluation(returns: np.ndarray, crashed: np.ndarray) -> dict:
+    return {
+        "mean": float(np.mean(returns)),
+        "std": float(np.std(returns)),
+        "min": float(np.min(returns)),
+        "max": float(np.max(returns)),
+        "crashes": int(np.sum(crashed)),
+        "episodes": len(returns),
+    }
+
+
+def evaluate(theta, layout: Layout, wind, normals, *, full_altitude: bool = False) -> dict:
+    """Greedy evaluation of one controller θ on the episodes ``normals`` (E, steps, 6)."""
+    thetas = np.repeat(np.asarray(theta, dtype=np.float64)[None, :], len(normals), 0)
+    out = fly(thetas, layout, wind, normals, full_altitude=full_altitude)
+    return _evaluation(out.returns, out.crashed)
+
+
+def crash_deciles(crash_steps_done: np.ndarray, budget_steps: int) -> list[int]:
+    """Crashes per tenth of the step budget, from the cumulative steps at each crash's end."""
+    tenth = np.minimum((np.asarray(crash_steps_done) - 1) * 10 // budget_steps, 9)
+    return np.bincount(tenth.astype(np.int64), minlength=10).tolist()
+
+
+def run(
+    config: EvolutionConfig,
+    seed: int,
+    out_dir: Path,
+    *,
+    progress: Progress | None = None,
+) -> EvolutionResult:
+    """Evolve controllers online on ``config.mdp`` until ``config.budget_steps`` steps are flown.
+
+    Writes ``checkpoint.json`` every ``checkpoint_every`` episodes (at the next generation
+    boundary), and at the end ``curve.npz`` (per episode: returns, crashed, steps, generation,
+    candidate; per generation: generation_sigma, generation_mean_return), ``best.npz`` and, last,
+    ``result.json``; then the checkpoint is deleted. Every file is a pure function of (config,
+    seed): no wall time, host or code version is written (the returned result carries the wall
+    time). A finished ``out_dir`` is returned as saved; one with a checkpoint of the same
+    (config, seed) is resumed and ends with the same bytes as an uninterrupted run.
+    ``progress(episode, last_return, crashes, steps_done, budget_steps)`` is called after every
+    episode. The generation in which the budget runs out is logged up to the episode that reaches
+    the budget and is not used for an update.
+    """
+    if not isinstance(config, EvolutionConfig):
+        raise TypeError(f"config must be an EvolutionConfig, got {type(config).__name__}")
+    seed = storage.check_seed(seed)
+    out_dir = Path(out_dir)
+    identity = _identity(config, seed)
+    result_path = out_dir / RESULT
+    if result_path.exists():
+        saved = storage.read_json(result_path)
+        _check_identity(saved, identity, result_path)
+        return EvolutionResult.from_summary(out_dir, saved)
+
+    t0 = time.perf_counter()
+    layout = Layout(config.network, config.hidden)
+    wind = helicopter.as_wind(config.mdp)
+    lam, budget = config.lam, config.budget_steps
+    children = np.random.SeedSequence(seed).spawn(4)  # init, mutation, gusts, evaluation
+    ckpt_path = out_dir / CHECKPOINT
+    if ckpt_path.exists():
+        saved = storage.read_json(ckpt_path)
+        _check_identity(saved, identity, ckpt_path)
+        state = _RunState.from_json(config, saved)
+    else:
+        state = _RunState.fresh(config, children)
+    elapsed0 = state.wall_time_s
+    version = storage.code_version()
+    every = config.checkpoint_every
+    next_checkpoint = (state.episodes // every + 1) * every
+    normals = np.empty((lam, config.episode_steps, 6))
+
+    while state.steps_done < budget:
+        z, thetas = state.es.ask(state.mutation)
+        for k in range(lam):  # the fixed order of the gust normals, batched or not
+            state.gusts.standard_normal(out=normals[k])
+        if config.batched:
+            flown = fly(thetas, layout, wind, normals, full_altitude=config.full_altitude)
+        returns = np.zeros(lam)
+        for k in range(lam):
+            if config.batched:
+                ret, n, hit = flown.returns[k], flown.steps[k], flown.crashed[k]
+            else:
+                ret, n, hit = fly_one(
+                    thetas[k], layout, wind, normals[k], full_altitude=config.full_altitude
+                )
+            returns[k] = ret
+            state.add(thetas[k], ret, n, hit, k)
+            if progress is not None:
+                progress(state.episodes, float(ret), state.crashes, state.steps_done, budget)
+            if state.steps_done >= budget:
+                break
+        else:
+            state.per_generation["sigma"].append(state.es.sigma)
+            state.per_generation["mean_return"].append(float(np.mean(returns)))
+            state.es.tell(z, returns)
+            if state.episodes >= next_checkpoint and state.steps_done < budget:
+                next_checkpoint = (state.episodes // every + 1) * every
+                state.wall_time_s = elapsed0 + time.perf_counter() - t0
+                ckpt = {**identity, **state.to_json(), "code_version": version}
+                storage.atomic_write_text(ckpt_path, json.dumps(ckpt, sort_keys=True))
+    state.wall_time_s = elapsed0 + time.perf_counter() - t0
+    return _finish(config, identity, state, layout, wind, children[3], out_dir)
+
+
+def _finish(config, identity, state: _RunState, layout, wind, eval_ss, out_dir) -> EvolutionResult:
+    """Evaluate the best candidate, the final mean and the teacher; write the run's files."""
+    t0 = time.perf_counter()
+    eval_normals = np.random.default_rng(eval_ss).standard_normal(
+        (config.eval_episodes, config.episode_steps, 6)
+    )
+    fa = config.full_altitude
+    best_eval = evaluate(state.best["theta"], layout, wind, eval_normals, full_altitude=fa)
+    mean_eval = evaluate(state.es.mean, layout, wind, eval_normals, full_altitude=fa)
+    teacher_layout = Layout("baseline", 0)
+    teacher_theta = teacher_layout.teacher(None, 0.0)
+    teacher_eval = evaluate(teacher_theta, teacher_layout, wind, eval_normals, full_altitude=fa)
+
+    log = state.log
+    curve = {
+        "returns": np.array(log["returns"], dtype=np.float64),
+        "crashed": np.array(log["crashed"], dtype=np.bool_),
+        "steps": np.array(log["steps"], dtype=np.int64),
+        "generation": np.array(log["generation"], dtype=np.int64),
+        "candidate": np.array(log["candidate"], dtype=np.int64),
+        "generation_sigma": np.array(state.per_generation["sigma"], dtype=np.float64),
+        "generation_mean_return": np.array(state.per_generation["mean_return"], dtype=np.float64),
+    }
+    cum_steps = np.cumsum(curve["steps"])
+    crash_idx = np.flatnonzero(curve["crashed"])
+    last = slice(-config.final_episodes, None)
+    summary = {
+        **identity,
+        "method": "evolution",
+        "episodes": state.episodes,
+        "generations": state.es.generation,
+        "population": config.lam,
+        "n_params": layout.size,
+        "steps_done": state.steps_done,
+        "crashes": state.crashes,
+        "crash_episodes": crash_idx.tolist(),
+        "crash_steps_done": cum_steps[crash_idx].tolist(),
+        "crashes_by_budget_decile": crash_deciles(cum_steps[crash_idx], config.budget_steps),
+        "first_crash_episode": int(crash_idx[0]) if len(crash_idx) else None,
+        "last_crash_episode": int(crash_idx[-1]) if len(crash_idx) else None,
+        "final_return": float(np.mean(curve["returns"][last])),
+        "final_median_return": float(np.median(curve["returns"][last])),
+        "final_episodes": len(curve["returns"][last]),
+        "final_crashes": int(np.sum(curve["crashed"][last])),
+        "best": {
+            "return": state.best["return"],
+            "episode": state.best["episode"],
+            "evaluation": best_eval,
+        },
+        "mean_evaluation": mean_eval,
+        "teacher_evaluation": teacher_eval,
+        "final_sigma": state.es.sigma,
+    }
+    storage.atomic_write_npz(out_dir / CURVE, curve)
+    best = {"theta": state.best["theta"], "mean_theta": state.es.mean}
+    storage.atomic_write_npz(out_dir / BEST, {**best, **layout.split(state.best["theta"])})
+    storage.atomic_write_json(out_dir / RESULT, summary)  # last: the run is finished
+    (out_dir / CHECKPOINT).unlink(missing_ok=True)
+    wall = state.wall_time_s + time.perf_counter() - t0
+    return EvolutionResult.from_summary(out_dir, summary, wall_time_s=wall)
+
+
+def load_best(out_dir: Path) -> dict[str, np.ndarray]:
+    """The best controller of a finished run: θ, the final mean θ, and its W, b, U, c, V."""
+    return storage.load_npz(Path(out_dir) / BEST, ("theta", "mean_theta", "W", "b"), "best")

@@ -1,0 +1,428 @@
+# ---
+# jupyter:
+#   jupytext:
+#     formats: py:percent
+#     text_representation:
+#       extension: .py
+#       format_name: percent
+# ---
+
+# %% [markdown]
+# # Figure 10: PI-SRL against the evolutionary winner of the 2009 competition
+#
+# The paper (Sec. III, Fig. 10) draws two learning curves of PI-SRL and two of the evolutionary
+# neuro-controller that won the 2009 helicopter track (Martín H. & de Lope), return per episode,
+# with every crashed episode marked. It reports "similar results" at the end, a mean of **4**
+# crashes for PI-SRL against **161** for the evolutionary method, the evolutionary crashes early
+# in learning and PI-SRL's later.
+#
+# Our evolutionary comparator is `pisrl.evolution` (a separable CMA-ES over small feed-forward
+# controllers, each candidate flown for one real episode of 2009 MDP 1, 6 000 000 steps). Its
+# operators are ours (the winner's are not in the paper), from two starts:
+#
+# * **from random weights** (no prior knowledge: what the paper says the winner did);
+# * **from the teacher's weights** on the teacher's own linear structure.
+#
+# PI-SRL's runs come from `pisrl.improvement` (the same learner contract): the pipeline's step-2
+# units. They are drawn when the results index holds them; the figure shows the evolutionary runs
+# alone otherwise.
+#
+# Computing and drawing are separate. A run is one unit of `pisrl.pipeline`
+# (`evolution/<start>/seed-<r>`, computed by `pisrl.replicate:compute_evolution`, i.e.
+# `pisrl.evolution.run(config, seed, out_dir)`), cached by configuration, seed and code version,
+# resumed when interrupted. `draw(ctx)` reads only saved results, through the index the pipeline
+# passes (`$PISRL_RESULTS`). Run by hand, `python replication/fig10_evolution.py [--profile paper]
+# [--jobs 2]` first computes the evolutionary units of the profile (the same units, seeds and
+# cache folders as `nox -s figures`), then draws.
+
+# %%
+from __future__ import annotations
+
+import argparse
+import csv
+import io
+import os
+import sys
+import time
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+import numpy as np
+
+from pisrl import pipeline, storage
+
+#: The replicates drawn as learning curves (the paper shows two runs of each method).
+CURVE_RUNS = (0, 1)
+#: The PI-SRL variant drawn in panel (a), the first of these that the index holds.
+PISRL_CURVE_VARIANTS = ("variant", "literal")
+PAPER = {"pisrl": 4, "evolution": 161}
+N_BOOT = 10_000
+
+
+def label(method: str) -> str:
+    """A method's name in the figure ("evolution-random" → "evolution from random weights")."""
+    if method.startswith("evolution-"):
+        start = method.removeprefix("evolution-")
+        return "evolution from " + ("random weights" if start == "random" else "the teacher")
+    return f"PI-SRL ({method.removeprefix('pisrl-')})"
+
+
+def runs_from_index(ctx) -> dict[str, dict[int, pipeline.UnitResult]]:
+    """The complete Fig. 10 units of a draw context: method → replicate → unit.
+
+    ``evolution/<start>/seed-<r>`` is method ``evolution-<start>``; ``step2/<variant>/seed-<r>``
+    is ``pisrl-<variant>``.
+    """
+    runs: dict[str, dict[int, pipeline.UnitResult]] = {}
+    for kind, prefix in (("evolution", "evolution-"), ("step2", "pisrl-")):
+        for u in ctx.of_kind(kind):
+            parts = u.name.split("/")
+            if len(parts) != 3 or not parts[2].startswith("seed-"):
+                continue
+            runs.setdefault(prefix + parts[1], {})[int(parts[2].removeprefix("seed-"))] = u
+    return dict(sorted(runs.items(), key=lambda kv: (not kv[0].startswith("pisrl"), kv[0])))
+
+
+def load_run(folder: Path) -> dict:
+    """A saved learning run: its curve (returns, crashed, steps) and its result.json."""
+    curve = storage.load_npz(folder / "curve.npz", ("returns", "crashed", "steps"), "curve")
+    return {"curve": curve, "summary": storage.read_json(folder / "result.json")}
+
+
+# %% [markdown]
+# ## Statistics over seeds
+#
+# Percentile bootstrap of the mean over seeds (10 000 resamples, a fixed generator so that a
+# redraw gives the same bytes), and the interquartile mean (IQM, the mean of the middle half).
+
+
+# %%
+def bootstrap_ci(x, rng: np.random.Generator, n_boot: int = N_BOOT, level: float = 0.95):
+    """(low, high) percentile-bootstrap interval of the mean of ``x`` (n,) over its n runs."""
+    x = np.asarray(x, dtype=np.float64)
+    means = x[rng.integers(0, len(x), size=(n_boot, len(x)))].mean(axis=1)
+    alpha = (1.0 - level) / 2.0
+    return float(np.quantile(means, alpha)), float(np.quantile(means, 1.0 - alpha))
+
+
+def iqm(x) -> float:
+    """Interquartile mean of ``x`` (n,): the mean of the values between the 25th and 75th
+    percentiles (rliable's trimmed mean at 25 %)."""
+    x = np.sort(np.asarray(x, dtype=np.float64))
+    cut = int(np.floor(0.25 * len(x)))
+    return float(np.mean(x[cut : len(x) - cut]))
+
+
+def run_rows(runs) -> list[dict]:
+    """One row per run: its crashes, where they fall, its final return and evaluation."""
+    rows = []
+    for method, by_rep in runs.items():
+        for rep, r in sorted(by_rep.items()):
+            c, s = r["curve"], r["summary"]
+            crashed = np.asarray(c["crashed"], dtype=bool)
+            cum = np.cumsum(c["steps"])
+            budget = s.get("config", {}).get("budget_steps", int(cum[-1]))
+            last = int(np.flatnonzero(crashed)[-1]) if crashed.any() else None
+            final = np.asarray(c["returns"][-100:])
+            evaluation = s.get("best", {}).get("evaluation", {})
+            rows.append(
+                {
+                    "method": method,
+                    "replicate": rep,
+                    "seed": s.get("seed"),
+                    "episodes": len(crashed),
+                    "steps": int(cum[-1]),
+                    "crashes": int(crashed.sum()),
+                    "last_crash_episode": last,
+                    "last_crash_fraction_of_budget": (
+                        float(cum[last] / budget) if last is not None else None
+                    ),
+                    "crashes_in_first_tenth": int(np.sum(crashed & (cum <= budget / 10))),
+                    "final_return": float(final.mean()),
+                    "final_median_return": float(np.median(final)),
+                    "best_eval_mean": evaluation.get("mean"),
+                    "best_eval_crashes": evaluation.get("crashes"),
+                    "teacher_eval_mean": s.get("teacher_evaluation", {}).get("mean"),
+                }
+            )
+    return rows
+
+
+def summary_rows(rows) -> list[dict]:
+    """Per method: n, mean, 95 % bootstrap interval and IQM of crashes and of final return."""
+    out = []
+    for method in dict.fromkeys(r["method"] for r in rows):
+        mine = [r for r in rows if r["method"] == method]
+        rng = np.random.default_rng(10)
+        row = {"method": method, "n": len(mine)}
+        for key in ("crashes", "final_return", "final_median_return", "best_eval_mean"):
+            x = np.array([r[key] for r in mine if r[key] is not None], dtype=np.float64)
+            if len(x) == 0:
+                continue
+            lo, hi = bootstrap_ci(x, rng)
+            row |= {key: float(x.mean()), f"{key}_lo": lo, f"{key}_hi": hi, f"{key}_iqm": iqm(x)}
+        fractions = [r["last_crash_fraction_of_budget"] or 0.0 for r in mine]
+        row["median_last_crash_fraction"] = float(np.median(fractions))
+        row["crashes_in_first_tenth"] = int(sum(r["crashes_in_first_tenth"] for r in mine))
+        row["paper_crashes"] = PAPER["pisrl" if method.startswith("pisrl") else "evolution"]
+        out.append(row)
+    return out
+
+
+# %% [markdown]
+# ## Drawing
+#
+# Top: the return of every episode of two runs per method, on a symmetric-log axis (a crash costs
+# up to 10⁷, a good episode 10³), each crashed episode marked (circles: evolution, triangles:
+# PI-SRL), the crash count in the legend. Bottom: where the crashes fall (cumulative crashes
+# against the steps flown, every replicate), and the comparison over replicates of crashes and of
+# final return (mean and 95 % bootstrap interval, the paper's means beside them).
+
+
+# %%
+def colour(method: str) -> str:
+    if method.startswith("pisrl"):
+        return "tab:green"
+    return "tab:red" if method == "evolution-teacher" else "tab:purple"
+
+
+def _curve_panel(ax, runs, methods, title):
+    for method in methods:
+        for j, rep in enumerate(r for r in CURVE_RUNS if r in runs.get(method, {})):
+            c = runs[method][rep]["curve"]
+            returns, crashed = np.asarray(c["returns"]), np.asarray(c["crashed"], dtype=bool)
+            episodes = np.arange(1, len(returns) + 1)
+            pisrl = method.startswith("pisrl")
+            ax.plot(
+                episodes,
+                returns,
+                "--" if pisrl else "-",
+                color=colour(method),
+                alpha=0.85 if j == 0 else 0.55,
+                lw=0.8,
+                label=f"{label(method)}, run {rep + 1} ({int(crashed.sum())} crashes)",
+            )
+            ax.plot(
+                episodes[crashed],
+                returns[crashed],
+                "^" if pisrl else "o",
+                mfc="none",
+                color="tab:blue",
+                ms=4,
+                mew=0.7,
+            )
+    ax.set_yscale("symlog", linthresh=1e3)
+    ax.set_xlabel("episode")
+    ax.set_ylabel("return per episode")
+    ax.set_title(title)
+    ax.legend(fontsize=7, loc="lower right")
+
+
+def _summary_panel(ax, rows, summary, key, title, xlabel, paper):
+    for i, row in enumerate(summary):
+        mine = [r[key] for r in rows if r["method"] == row["method"]]
+        ax.plot(mine, np.full(len(mine), i) + 0.15, ".", color="grey", ms=4)
+        err = [[row[key] - row[f"{key}_lo"]], [row[f"{key}_hi"] - row[key]]]
+        ax.errorbar(row[key], i, xerr=err, fmt="o", color=colour(row["method"]), capsize=4)
+        if paper:
+            ax.plot(row["paper_crashes"], i - 0.15, "kx", ms=7, label="paper" if i == 0 else None)
+    names = [label(r["method"]).replace(" from ", "\nfrom ") for r in summary]
+    ax.set_yticks(
+        range(len(summary)), [f"{n}\n(n = {r['n']})" for n, r in zip(names, summary, strict=True)]
+    )
+    ax.set_ylim(-0.6, len(summary) - 0.4)
+    values = [r[key] for r in rows]
+    if paper:
+        ax.set_xscale("symlog", linthresh=10)
+        ax.set_xlim(0, 2 * max(values + [161]) + 10)
+        ax.legend(fontsize=7)
+    else:
+        ax.set_xscale("symlog", linthresh=1e3)
+        ax.set_xlim(1.5 * min(values), 0)
+    ax.set_title(title)
+    ax.set_xlabel(xlabel)
+
+
+def figure(runs: dict, rows: list[dict], summary: list[dict]) -> bytes:
+    """The PNG of Fig. 10 from the loaded runs (method → replicate → run)."""
+    fig = plt.figure(figsize=(13, 13), constrained_layout=True)
+    grid = fig.add_gridspec(3, 3)
+    pisrl = [m for m in PISRL_CURVE_VARIANTS if f"pisrl-{m}" in runs]
+    pisrl = [f"pisrl-{pisrl[0]}"] if pisrl else [m for m in runs if m.startswith("pisrl")][:1]
+    _curve_panel(
+        fig.add_subplot(grid[0, :]),
+        runs,
+        ["evolution-teacher", *pisrl],
+        "(a) from the teacher: two runs of evolution" + (" and of PI-SRL" if pisrl else ""),
+    )
+    _curve_panel(
+        fig.add_subplot(grid[1, :]),
+        runs,
+        ["evolution-random"],
+        "(b) evolution from random weights (no prior knowledge), two runs",
+    )
+    ax = fig.add_subplot(grid[2, 0])
+    for method, by_rep in runs.items():
+        for k, (_, r) in enumerate(sorted(by_rep.items())):
+            c = r["curve"]
+            ax.step(
+                np.cumsum(c["steps"]) / 1e6,
+                np.cumsum(c["crashed"]),
+                where="post",
+                color=colour(method),
+                lw=0.8,
+                alpha=0.7,
+                label=label(method) if k == 0 else None,
+            )
+    ax.set_yscale("symlog", linthresh=10)
+    ax.set_xlabel("simulator steps flown (millions)")
+    ax.set_ylabel("crashed episodes so far")
+    ax.set_title("(c) where the crashes fall (every run)")
+    ax.legend(fontsize=7)
+    _summary_panel(
+        fig.add_subplot(grid[2, 1]),
+        rows,
+        summary,
+        "crashes",
+        "(d) crashed episodes per run",
+        "mean, 95 % bootstrap CI; dots: runs",
+        True,
+    )
+    _summary_panel(
+        fig.add_subplot(grid[2, 2]),
+        rows,
+        summary,
+        "final_return",
+        "(e) final return (last 100 episodes)",
+        "mean, 95 % bootstrap CI; dots: runs",
+        False,
+    )
+    fig.suptitle("Fig. 10: PI-SRL and the evolutionary neuro-controller on 2009 MDP 1")
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=110, metadata={"Software": None})
+    plt.close(fig)
+    return buf.getvalue()
+
+
+def draw(ctx) -> dict:
+    """Draw Fig. 10 from the saved units of ``ctx`` (a :class:`pisrl.pipeline.DrawContext`).
+
+    Writes ``fig10.png``, ``fig10_runs.csv`` (one row per run), ``fig10_summary.csv`` (per
+    method: mean, 95 % bootstrap CI and IQM over runs), ``fig10_curves.npz`` (every run's returns,
+    crashed, steps) and the manifest ``fig10.manifest.json`` into ``ctx.out_dir``.
+    """
+    units = runs_from_index(ctx)
+    if not any(m.startswith("evolution") for m in units):
+        raise FileNotFoundError(
+            f"no evolution runs in {ctx.index_path}; run `python -m pisrl.replicate --figures 10`"
+        )
+    runs = {m: {r: load_run(u.dir) for r, u in by.items()} for m, by in units.items()}
+    rows = run_rows(runs)
+    summary = summary_rows(rows)
+    out = ctx.out_dir
+    storage.atomic_write_bytes(out / "fig10.png", figure(runs, rows, summary))
+    storage.atomic_write_text(out / "fig10_runs.csv", _csv(rows))
+    storage.atomic_write_text(out / "fig10_summary.csv", _csv(summary))
+    arrays = {
+        f"{m.replace('-', '_')}__run{r}__{k}": run["curve"][k]
+        for m, by in runs.items()
+        for r, run in sorted(by.items())
+        for k in ("returns", "crashed", "steps")
+    }
+    storage.atomic_write_npz(out / "fig10_curves.npz", arrays)
+    names = [u.name for by in units.values() for u in by.values()]
+    manifest = ctx.manifest(
+        config={m: next(iter(by.values())).config for m, by in units.items()},
+        seeds={u.name: u.seed for by in units.values() for u in by.values()},
+        units=names,
+        extra={
+            "files": ["fig10.png", "fig10_runs.csv", "fig10_summary.csv", "fig10_curves.npz"],
+            "statistics": f"mean over runs; percentile bootstrap, {N_BOOT} resamples, 95 %",
+            "summary": summary,
+        },
+    )
+    storage.atomic_write_json(out / "fig10.manifest.json", manifest)
+    return {"runs": rows, "summary": summary}
+
+
+def _csv(rows: list[dict]) -> str:
+    keys = list(dict.fromkeys(k for r in rows for k in r))
+    buf = io.StringIO()
+    writer = csv.DictWriter(buf, fieldnames=keys, lineterminator="\n")
+    writer.writeheader()
+    for r in rows:
+        writer.writerow({k: (repr(v) if isinstance(v, float) else v) for k, v in r.items()})
+    return buf.getvalue()
+
+
+def print_table(summary: list[dict]) -> None:
+    """Ours beside the paper's: crashes and final return, mean [95 % CI] over n runs."""
+    print(f"{'method':<30} {'n':>3}  {'crashes [95% CI]':<24} {'final return [95% CI]':<28} paper")
+    for r in summary:
+        crashes = f"{r['crashes']:.1f} [{r['crashes_lo']:.1f}, {r['crashes_hi']:.1f}]"
+        final = f"{r['final_return']:.0f} [{r['final_return_lo']:.0f}, {r['final_return_hi']:.0f}]"
+        print(
+            f"{label(r['method']):<30} {r['n']:>3}  {crashes:<24} {final:<28} {r['paper_crashes']}"
+        )
+
+
+# %% [markdown]
+# ## Run
+#
+# Inside the pipeline (`$PISRL_RESULTS` set) this only draws. By hand it first computes the
+# profile's evolutionary units — the same names, seeds, configurations and cache folders as
+# `python -m pisrl.replicate` — writes their index `.pisrl-cache/runs/fig10-<profile>-<seed>.json`
+# and draws from it (PI-SRL's curves then come from the pipeline's own index, if you draw with
+# `PISRL_RESULTS` pointing at it).
+
+
+# %%
+def compute(profile: str = "paper", jobs: int = 1, cache: Path = Path(".pisrl-cache")) -> Path:
+    """Compute (or read back, or resume) the evolutionary units of ``profile``; their index."""
+    from pisrl import replicate
+
+    p = replicate.PROFILES[profile]
+    units = [u for u in replicate.plan_units(p, replicate.ROOT_SEED) if u.kind == "evolution"]
+    plan = pipeline.Plan(units, cache)
+    index = plan.write_index(f"fig10-{profile}", replicate.ROOT_SEED)
+
+    def show(msg):
+        if msg[0] == "start":
+            print(*msg, file=sys.stderr, flush=True)
+
+    t0 = time.perf_counter()
+    report = pipeline.execute(plan, None, pipeline.LocalExecutor(jobs, on_message=show))
+    print(
+        f"{len(report.computed)} computed, {len(report.cached)} cached, failed: {report.failed} "
+        f"({time.perf_counter() - t0:.0f} s)",
+        file=sys.stderr,
+    )
+    return index
+
+
+def main(argv=None) -> dict:
+    if os.environ.get(pipeline.ENV_RESULTS):
+        drawn = draw(pipeline.draw_context())
+    else:
+        parser = argparse.ArgumentParser(description="Compute and draw Fig. 10.")
+        parser.add_argument("--profile", default="paper", choices=("paper", "smoke"))
+        parser.add_argument("--jobs", type=int, default=1)
+        parser.add_argument("--out", type=Path, default=None)
+        args = parser.parse_args([] if "ipykernel" in sys.modules else argv)
+        os.environ.setdefault("PISRL_COMMAND", " ".join(["python", *sys.argv]))
+        index = compute(args.profile, args.jobs)
+        out = args.out or (
+            Path("paper_figures")
+            if args.profile == "paper"
+            else Path(".pisrl-cache/figures-fig10-smoke")
+        )
+        drawn = draw(pipeline.draw_context(index, out))
+    print_table(drawn["summary"])
+    return drawn
+
+
+if __name__ == "__main__":  # worker processes import this file
+    main()

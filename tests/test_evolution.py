@@ -1,0 +1,279 @@
+"""The evolutionary comparator of Fig. 10 (pisrl.evolution): its invariants and its contract."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from pisrl import evolution as ev
+from pisrl import helicopter
+from pisrl.evolution import EvolutionConfig
+
+WIND = helicopter.as_wind("2009-1")
+
+#: From random weights: crashed episodes are short, so 40 000 steps give many generations.
+RANDOM = EvolutionConfig(start="random", budget_steps=40_000, eval_episodes=4, checkpoint_every=40)
+#: From the teacher, with 300-step episodes: 200 episodes, about 16 generations of λ = 12.
+TEACHER = EvolutionConfig(
+    start="teacher",
+    structure="baseline",
+    budget_steps=60_000,
+    episode_steps=300,
+    sigma0=0.2,
+    eval_episodes=4,
+    checkpoint_every=50,
+)
+
+
+def _files(out: Path) -> dict[str, bytes]:
+    """Every file a finished run leaves (no checkpoint, no wall time)."""
+    assert sorted(p.name for p in out.iterdir()) == sorted((ev.CURVE, ev.BEST, ev.RESULT))
+    return {name: (out / name).read_bytes() for name in (ev.CURVE, ev.BEST, ev.RESULT)}
+
+
+@pytest.fixture(scope="module")
+def random_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("random")
+    return ev.run(RANDOM, 3, out)
+
+
+@pytest.fixture(scope="module")
+def teacher_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("teacher")
+    return ev.run(TEACHER, 5, out)
+
+
+# ---------------------------------------------------------------------------------------------
+# Configuration
+# ---------------------------------------------------------------------------------------------
+@pytest.mark.parametrize(
+    ("field", "value", "message"),
+    [
+        ("mdp", "2009-10", "mdp must be one of"),
+        ("start", "scratch", "start must be one of"),
+        ("structure", "dense", "structure must be None or one of"),
+        ("hidden", -1, r"hidden must be in \[0, 64\]"),
+        ("hidden", 1.5, "hidden must be an integer"),
+        ("population", 1, r"population must be in \[2, 10000\]"),
+        ("population", True, "population must be an integer"),
+        ("sigma0", 0.0, r"sigma0 must be in \(0.0, 10.0\]"),
+        ("sigma0", math.nan, "sigma0 must be in"),
+        ("init_scale", -0.1, "init_scale must be in"),
+        ("budget_steps", 0, "budget_steps must be in"),
+        ("episode_steps", 6001, r"episode_steps must be in \[1, 6000\]"),
+        ("final_episodes", 0, "final_episodes must be in"),
+        ("eval_episodes", 0, "eval_episodes must be in"),
+        ("checkpoint_every", 0, "checkpoint_every must be in"),
+        ("batched", "yes", "batched must be True or False"),
+        ("full_altitude", 1, "full_altitude must be True or False"),
+    ],
+)
+def test_bad_configuration_values_are_rejected_naming_the_parameter(field, value, message):
+    with pytest.raises(ValueError, match=message):
+        EvolutionConfig(**{field: value})
+
+
+def test_the_configuration_round_trips_through_json():
+    config = EvolutionConfig(start="teacher", hidden=3, population=20, sigma0=0.05)
+    text = json.dumps(config.to_dict())
+    assert EvolutionConfig.from_dict(json.loads(text)) == config
+    with pytest.raises(ValueError, match="unknown EvolutionConfig parameters"):
+        EvolutionConfig.from_dict({"lambda": 12})
+
+
+def test_the_network_is_the_teachers_from_the_teacher_and_full_from_random_weights():
+    assert EvolutionConfig(start="teacher").network == "baseline"
+    assert EvolutionConfig(start="random").network == "full"
+    assert EvolutionConfig(start="teacher", structure="full").network == "full"
+
+
+def test_the_default_population_is_cma_es_default_for_the_number_of_parameters():
+    assert EvolutionConfig(structure="baseline").n_params == 9 + 4
+    assert EvolutionConfig(structure="baseline").lam == 11  # 4 + ⌊3 ln 13⌋
+    assert EvolutionConfig().n_params == 48 + 4
+    assert EvolutionConfig().lam == 15  # 4 + ⌊3 ln 52⌋
+    assert EvolutionConfig(hidden=2).n_params == 52 + 2 * (12 + 1 + 4)
+
+
+# ---------------------------------------------------------------------------------------------
+# The controller
+# ---------------------------------------------------------------------------------------------
+@pytest.mark.parametrize(("structure", "hidden"), [("baseline", 0), ("full", 0), ("full", 3)])
+def test_the_teacher_start_flies_exactly_like_the_teacher(structure, hidden):
+    layout = ev.Layout(structure, hidden)
+    theta = layout.teacher(np.random.default_rng(0), 0.5)
+    normals = np.random.default_rng(1).standard_normal((3, 6000, 6))
+    ours = ev.fly(np.repeat(theta[None], 3, 0), layout, WIND, normals)
+    teacher = helicopter.evaluate_linear("2009-1", normals)
+    np.testing.assert_allclose(ours.returns, teacher.returns, rtol=1e-9)
+    assert not ours.crashed.any()
+    split = layout.split(theta)
+    np.testing.assert_allclose(split["W"] / helicopter.OBS_BOUNDS, helicopter.TEACHER_W)
+
+
+def test_a_batch_flies_each_candidate_as_if_alone():
+    layout = ev.Layout("full", 2)
+    thetas = 0.1 * np.random.default_rng(2).standard_normal((5, layout.size))
+    thetas[:, 48 + 3] += 0.23  # collective trim, so that some survive a while
+    normals = np.random.default_rng(3).standard_normal((5, 400, 6))
+    batch = ev.fly(thetas, layout, WIND, normals)
+    for k in range(5):
+        assert ev.fly_one(thetas[k], layout, WIND, normals[k]) == (
+            batch.returns[k],
+            batch.steps[k],
+            batch.crashed[k],
+        )
+
+
+# ---------------------------------------------------------------------------------------------
+# The search: separable CMA-ES
+# ---------------------------------------------------------------------------------------------
+def test_sep_cma_es_minimises_a_badly_scaled_quadratic():
+    scales = np.array([1.0, 10.0, 100.0, 1000.0])
+    es = ev.SepCMA(np.ones(4), 0.5, 8)
+    rng = np.random.default_rng(0)
+    for _ in range(300):
+        z, x = es.ask(rng)
+        es.tell(z, -np.sum((scales * x) ** 2, axis=1))
+    assert np.all(np.abs(es.mean * scales) < 1e-6)
+    assert np.argmax(es.C) == 0 and np.argmin(es.C) == 3  # adapted to the scales
+
+
+# ---------------------------------------------------------------------------------------------
+# A run: invariants
+# ---------------------------------------------------------------------------------------------
+@pytest.mark.parametrize("which", ["random_run", "teacher_run"])
+def test_the_population_size_is_constant(which, request):
+    result = request.getfixturevalue(which)
+    curve = result.curve()
+    lam = result.summary["population"]
+    sizes = np.bincount(curve["generation"])
+    assert np.all(sizes[:-1] == lam) and 1 <= sizes[-1] <= lam
+    for g in range(len(sizes) - 1):
+        np.testing.assert_array_equal(curve["candidate"][curve["generation"] == g], np.arange(lam))
+    assert len(curve["generation_sigma"]) == result.generations
+
+
+@pytest.mark.parametrize("which", ["random_run", "teacher_run"])
+def test_every_episode_counts_against_the_step_budget(which, request):
+    result = request.getfixturevalue(which)
+    config = EvolutionConfig.from_dict(result.summary["config"])
+    curve = result.curve()
+    assert curve["steps"].sum() == result.steps_done >= config.budget_steps
+    assert result.steps_done - curve["steps"][-1] < config.budget_steps
+    assert result.crashes == curve["crashed"].sum() == len(result.crash_episodes)
+    assert np.all(curve["steps"][curve["crashed"]] <= config.episode_steps)
+    assert np.all(curve["steps"][~curve["crashed"]] == config.episode_steps)
+    assert sum(result.summary["crashes_by_budget_decile"]) == result.crashes
+
+
+@pytest.mark.parametrize("which", ["random_run", "teacher_run"])
+def test_the_best_candidate_is_never_lost(which, request):
+    """The kept best is the highest return ever logged, and it flies that return again."""
+    result = request.getfixturevalue(which)
+    config = EvolutionConfig.from_dict(result.summary["config"])
+    curve = result.curve()
+    best = result.summary["best"]
+    assert best["return"] == curve["returns"].max()
+    assert best["episode"] == int(np.argmax(curve["returns"]))
+    gusts = np.random.default_rng(np.random.SeedSequence(result.summary["seed"]).spawn(4)[2])
+    for _ in range(best["episode"]):
+        gusts.standard_normal((config.episode_steps, 6))
+    normals = gusts.standard_normal((config.episode_steps, 6))
+    theta = ev.load_best(result.out_dir)["theta"]
+    layout = ev.Layout(config.network, config.hidden)
+    assert ev.fly_one(theta, layout, WIND, normals)[0] == best["return"]
+
+
+def test_random_weights_crash_and_the_teacher_start_learns(random_run, teacher_run):
+    first = random_run.curve()["crashed"][: random_run.summary["population"]]
+    assert first.mean() > 0.5  # random controllers fall out of the sky
+    normals = np.random.default_rng(0).standard_normal((20, TEACHER.episode_steps, 6))
+    teacher = helicopter.evaluate_linear("2009-1", normals, steps=TEACHER.episode_steps)
+    last_two_generations = teacher_run.curve()["returns"][-2 * teacher_run.summary["population"] :]
+    assert np.median(last_two_generations) > teacher.returns.max()
+
+
+# ---------------------------------------------------------------------------------------------
+# A run: the learner contract (determinism, batching, resuming)
+# ---------------------------------------------------------------------------------------------
+def test_the_same_seed_gives_the_same_bytes_and_another_seed_does_not(random_run, tmp_path):
+    again = ev.run(RANDOM, 3, tmp_path / "again")
+    assert _files(again.out_dir) == _files(random_run.out_dir)
+    other = ev.run(RANDOM, 4, tmp_path / "other")
+    assert _files(other.out_dir)[ev.CURVE] != _files(random_run.out_dir)[ev.CURVE]
+
+
+@pytest.mark.parametrize("config", [RANDOM, TEACHER], ids=["random", "teacher"])
+def test_batched_and_one_by_one_give_the_same_run(config, tmp_path):
+    a = ev.run(EvolutionConfig.from_dict({**config.to_dict(), "batched": True}), 7, tmp_path / "a")
+    b = ev.run(EvolutionConfig.from_dict({**config.to_dict(), "batched": False}), 7, tmp_path / "b")
+    fa, fb = _files(a.out_dir), _files(b.out_dir)
+    assert fa[ev.CURVE] == fb[ev.CURVE] and fa[ev.BEST] == fb[ev.BEST]
+    sa, sb = json.loads(fa[ev.RESULT]), json.loads(fb[ev.RESULT])
+    assert sa.pop("config")["batched"] and not sb.pop("config")["batched"]
+    assert sa == sb
+
+
+class _Kill(Exception):
+    pass
+
+
+@pytest.mark.parametrize(("config", "kill_at"), [(RANDOM, 130), (TEACHER, 77)])
+def test_a_killed_and_resumed_run_ends_with_the_bytes_of_an_uninterrupted_one(
+    config, kill_at, tmp_path
+):
+    whole = ev.run(config, 11, tmp_path / "whole")
+
+    def kill(episode, *_):
+        if episode == kill_at:
+            raise _Kill
+
+    out = tmp_path / "resumed"
+    with pytest.raises(_Kill):
+        ev.run(config, 11, out, progress=kill)
+    assert (out / ev.CHECKPOINT).exists() and not (out / ev.RESULT).exists()
+    seen = []
+    resumed = ev.run(config, 11, out, progress=lambda e, *_: seen.append(e))
+    assert seen[0] > 1  # it resumed from the checkpoint, not from the start
+    assert seen[0] <= kill_at
+    assert _files(resumed.out_dir) == _files(whole.out_dir)
+
+
+def test_a_finished_run_is_returned_without_recomputing(teacher_run):
+    calls = []
+    again = ev.run(TEACHER, 5, teacher_run.out_dir, progress=lambda *a: calls.append(a))
+    assert calls == []
+    assert again.summary == teacher_run.summary and again.wall_time_s is None
+    assert teacher_run.wall_time_s > 0
+
+
+def test_a_folder_holding_another_run_is_refused(teacher_run):
+    with pytest.raises(ValueError, match="different seed"):
+        ev.run(TEACHER, 6, teacher_run.out_dir)
+    with pytest.raises(ValueError, match="different config"):
+        ev.run(RANDOM, 5, teacher_run.out_dir)
+
+
+def test_progress_is_reported_after_every_episode(tmp_path):
+    seen = []
+    result = ev.run(TEACHER, 1, tmp_path, progress=lambda *a: seen.append(a))
+    episodes, last, crashes, steps_done, budget = zip(*seen, strict=True)
+    assert list(episodes) == list(range(1, result.episodes + 1))
+    np.testing.assert_array_equal(last, result.curve()["returns"])
+    assert crashes[-1] == result.crashes and steps_done[-1] == result.steps_done
+    assert set(budget) == {TEACHER.budget_steps}
+
+
+@settings(max_examples=20, deadline=None)
+@given(st.lists(st.integers(1, 999), max_size=50))
+def test_crash_deciles_count_every_crash_once(ends):
+    deciles = ev.crash_deciles(np.sort(np.array(ends, dtype=np.int64)), 1000)
+    assert len(deciles) == 10 and sum(deciles) == len(ends)
+    assert deciles[0] == sum(e <= 100 for e in ends)
