@@ -37,15 +37,19 @@ PYTEST_OK = [0, 5]
 
 @nox.session(python=PYTHON)
 def tests(session: nox.Session) -> None:
-    """Run the test suite without the slow and bench tests (the README's test command)."""
-    session.install(".[test]")
+    """Run the test suite without the slow and bench tests (the README's test command).
+
+    The figures and dask extras are installed too: the redraw tests need matplotlib and the
+    executor tests run a real Dask ``LocalCluster`` on loopback.
+    """
+    session.install(".[test,figures,dask]")
     session.run("pytest", "-m", "not slow and not bench", *session.posargs, success_codes=PYTEST_OK)
 
 
 @nox.session(python=PYTHON)
 def slow(session: nox.Session) -> None:
     """Run only the tests marked ``slow``."""
-    session.install(".[test]")
+    session.install(".[test,figures,dask]")
     session.run("pytest", "-m", "slow", *session.posargs, success_codes=PYTEST_OK)
 
 
@@ -94,7 +98,7 @@ def _replicate(session: nox.Session, *args: str) -> None:
     ``paper_figures/REPLICATION.md``) is run from here, so that ``nox -s figures`` on a
     fresh machine does the whole job.
     """
-    session.install(".[figures]")
+    session.install(".[figures,dask]")
     session.run("python", "-m", "pisrl.replicate", *args, *session.posargs)
 
 

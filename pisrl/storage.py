@@ -150,13 +150,17 @@ def code_version() -> str:
 
 
 def _git(*args: str) -> str | None:
-    try:
-        out = subprocess.run(
-            ["git", *args], cwd=REPO_ROOT, capture_output=True, text=True, timeout=10, check=True
-        )
-    except (OSError, subprocess.SubprocessError):
-        return None
-    return out.stdout.strip()
+    """Ask git in the current folder (the pipeline runs from the repository's root, also when
+    the package is installed elsewhere), then in the package's source tree."""
+    for cwd in dict.fromkeys((Path.cwd(), REPO_ROOT)):
+        try:
+            out = subprocess.run(
+                ["git", *args], cwd=cwd, capture_output=True, text=True, timeout=10, check=True
+            )
+        except (OSError, subprocess.SubprocessError):
+            continue
+        return out.stdout.strip()
+    return None
 
 
 def git_commit() -> tuple[str | None, bool | None]:

@@ -1,0 +1,691 @@
+"""The whole replication from one command: compute every result, draw every figure, write the table.
+
+Usage::
+
+    python -m pisrl.replicate                      # the paper profile → paper_figures/
+    python -m pisrl.replicate --profile smoke      # tiny budgets, → .pisrl-cache/figures-smoke/
+    python -m pisrl.replicate --figures 7,10       # only what Figures 7 and 10 need
+    python -m pisrl.replicate --only-draw          # redraw from saved results (seconds)
+    python -m pisrl.replicate --jobs 2             # worker processes (default: one per CPU)
+    python -m pisrl.replicate --scheduler tcp://127.0.0.1:8786   # an existing Dask scheduler
+    python -m pisrl.replicate --list               # the plan: units, keys, done or not
+
+Two steps. **Compute**: the plan's units (:mod:`pisrl.pipeline`) that are missing or out of date
+are run and saved in the cache (``.pisrl-cache/`` or ``--cache``). **Draw**: every selected
+``replication/*.py`` script runs as plain Python in a subprocess with ``PISRL_RESULTS`` (the
+plan's index) and ``PISRL_OUT`` (the output folder) in its environment, reads the saved results
+and writes its PNG, data and manifest; then :mod:`pisrl.report` writes ``REPLICATION.md`` and
+``replication.csv``. Run from the repository root (the scripts are found in ``./replication``).
+
+The plan of a profile is built from the modules that exist: a learner that is not in the package
+yet simply has no units, and the table says so.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import fnmatch
+import importlib
+import importlib.util
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Callable, Sequence
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from pisrl import pipeline, storage
+from pisrl.pipeline import PipelineError, Plan, Unit, unit_seed
+
+#: The root seed of both profiles (the unit seeds follow from it, :func:`pipeline.unit_seed`).
+ROOT_SEED = pipeline.DEFAULT_ROOT_SEED
+EPISODE_STEPS = 6000
+
+
+# ---------------------------------------------------------------------------------------------
+# Profiles
+# ---------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Profile:
+    """The scale of a replication run."""
+
+    name: str
+    description: str
+    eval_episodes: int
+    """episodes of every evaluation (the paper: 100, Fig. 7)"""
+    baseline_mdps: tuple[str, ...]
+    """MDPs the baseline is evaluated on (2009-1 is Fig. 7's; the rest go beyond the paper)"""
+    seeds: int
+    """independent replicates of every learner, for the intervals over seeds (≥ 10 wanted)"""
+    curve_runs: int
+    """replicates drawn as learning curves in Fig. 10 (the paper: 2); the first of the seeds"""
+    budget_steps: int
+    """simulator steps of every learning run (the competition's 6 000 000)"""
+    step1: dict = field(default_factory=dict)
+    """overrides of :class:`pisrl.imitation.Step1Config` (issue 3's defaults otherwise)"""
+    step2: dict = field(default_factory=dict)
+    """overrides of :class:`pisrl.improvement.ImprovementConfig` shared by every variant"""
+    step2_variants: tuple[str, ...] = ("literal", "variant", "literal-nosafety", "variant-nosafety")
+    """named step-2 configurations (:func:`pisrl.improvement.variant`): Fig. 10 draws the first
+    two; the ``-nosafety`` ones are the safety ablation of the table"""
+    evolution: dict = field(default_factory=dict)
+    """overrides of :class:`pisrl.evolution.EvolutionConfig` shared by both starts"""
+    episode_steps: int = EPISODE_STEPS
+    default_out: str | None = None
+    """output folder when --out is not given; None: paper_figures/"""
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+ALL_MDPS = tuple(f"{y}-{i}" for y in (2009, 2008) for i in range(10))
+
+PROFILES = {
+    "paper": Profile(
+        name="paper",
+        description="the paper's scale: 100-episode evaluations, 6 000 000-step learning runs, "
+        "10 seeds per learner (the first 2 drawn in Fig. 10)",
+        eval_episodes=100,
+        baseline_mdps=ALL_MDPS,
+        seeds=10,
+        curve_runs=2,
+        budget_steps=6_000_000,
+        step1={"eval_episodes": 100},
+        step2={"budget_steps": 6_000_000, "eval_episodes": 100},
+        evolution={"budget_steps": 6_000_000, "eval_episodes": 100, "final_episodes": 100},
+    ),
+    "smoke": Profile(
+        name="smoke",
+        description="every figure and the table at toy size, for CI (under two minutes on two "
+        "cores); its numbers mean nothing",
+        eval_episodes=4,
+        baseline_mdps=ALL_MDPS,
+        seeds=2,
+        curve_runs=2,
+        budget_steps=36_000,
+        step1={"eval_episodes": 2, "max_episodes": 2},
+        step2={"budget_steps": 36_000, "mc_episodes": 2, "eval_episodes": 2, "checkpoint_every": 2},
+        evolution={"budget_steps": 36_000, "eval_episodes": 2, "final_episodes": 2},
+        default_out="figures-smoke",  # relative to the cache folder
+    ),
+}
+
+
+# ---------------------------------------------------------------------------------------------
+# Units: the compute functions of each kind (thin adapters over the learners' own `run`)
+# ---------------------------------------------------------------------------------------------
+def compute_baseline(config: dict, seed: int, out_dir: Path, inputs: dict, progress) -> None:
+    """Fig. 7's baseline half: the teacher over ``episodes`` seeded episodes of ``mdp``.
+
+    Episode e's gust normals are ``default_rng(SeedSequence(seed).spawn(E)[e])
+    .standard_normal((steps, 6))``, so the first k episodes do not depend on E. Writes
+    ``evaluation.npz`` (returns, steps, crashed; each (E,)) and ``result.json``.
+    """
+    from pisrl.helicopter import evaluate_linear
+
+    episodes, steps, mdp = int(config["episodes"]), int(config["steps"]), config["mdp"]
+    children = np.random.SeedSequence(seed).spawn(episodes)
+    returns = np.zeros(episodes)
+    lengths = np.zeros(episodes, dtype=np.int64)
+    crashed = np.zeros(episodes, dtype=np.bool_)
+    chunk = 10
+    for lo in range(0, episodes, chunk):
+        hi = min(episodes, lo + chunk)
+        normals = np.stack(
+            [np.random.default_rng(c).standard_normal((steps, 6)) for c in children[lo:hi]]
+        )
+        out = evaluate_linear(mdp, normals, steps=steps)
+        returns[lo:hi], lengths[lo:hi], crashed[lo:hi] = out.returns, out.steps, out.crashed
+        if progress is not None:
+            progress(
+                hi, float(returns[hi - 1]), int(crashed[:hi].sum()), hi * steps, episodes * steps
+            )
+    storage.atomic_write_npz(
+        out_dir / "evaluation.npz", {"returns": returns, "steps": lengths, "crashed": crashed}
+    )
+    storage.atomic_write_json(
+        out_dir / "result.json",
+        {
+            "controller": "baseline",
+            "mdp": mdp,
+            "episodes": episodes,
+            "mean_return": float(returns.mean()),
+            "crashes": int(crashed.sum()),
+        },
+    )
+
+
+def compute_step1(config: dict, seed: int, out_dir: Path, inputs: dict, progress) -> None:
+    """Step 1 (Fig. 3) and its evaluations: :func:`pisrl.imitation.run` (issue 3)."""
+    from pisrl import imitation
+
+    imitation.run(imitation.Step1Config.from_dict(config), seed, out_dir, progress=progress)
+
+
+def compute_evolution(config: dict, seed: int, out_dir: Path, inputs: dict, progress) -> None:
+    """Fig. 10's comparator: one run of :func:`pisrl.evolution.run` (issue 6)."""
+    from pisrl import evolution
+
+    evolution.run(evolution.EvolutionConfig.from_dict(config), seed, out_dir, progress=progress)
+
+
+def _has(module: str, *attrs: str) -> bool:
+    """Whether ``module`` exists and has every one of ``attrs`` (a learner not written yet has no
+    units); a module that exists but fails to import is an error, not a silent absence."""
+    if importlib.util.find_spec(module) is None:
+        return False
+    try:
+        mod = importlib.import_module(module)
+    except Exception as err:  # noqa: BLE001 - reported as one line
+        raise PipelineError(f"{module} does not import: {type(err).__name__}: {err}") from None
+    return all(hasattr(mod, a) for a in attrs)
+
+
+def _unit(kind, name, compute, config, root_seed, *, inputs=(), cost=1.0, seed_name=None) -> Unit:
+    return Unit(
+        kind=kind,
+        name=name,
+        compute=compute,
+        config=config,
+        seed=unit_seed(root_seed, seed_name or name),
+        inputs=tuple(inputs),
+        cost=float(cost),
+    )
+
+
+def plan_units(profile: Profile, root_seed: int) -> list[Unit]:
+    """Every unit of a profile, in a fixed order (the order never affects any number)."""
+    p = profile
+    units = []
+    for mdp in p.baseline_mdps:
+        units.append(
+            _unit(
+                "baseline",
+                f"baseline/{mdp}",
+                "pisrl.replicate:compute_baseline",
+                {"mdp": mdp, "episodes": p.eval_episodes, "steps": p.episode_steps},
+                root_seed,
+                cost=p.eval_episodes * p.episode_steps,
+            )
+        )
+    eval_cost = 3 * p.eval_episodes * p.episode_steps
+    step1 = _has("pisrl.imitation", "run", "Step1Config")
+    if step1:
+        from pisrl import imitation
+
+        config = imitation.Step1Config(**p.step1).to_dict()
+        cost = (config["max_episodes"] + 3 * config["eval_episodes"]) * config["steps"]
+        for r in range(p.seeds):
+            name = f"step1/seed-{r}"
+            units.append(
+                _unit("step1", name, "pisrl.replicate:compute_step1", config, root_seed, cost=cost)
+            )
+    if _has("pisrl.improvement", "compute", "ImprovementConfig", "variant"):
+        from pisrl import improvement
+
+        base = improvement.ImprovementConfig(**p.step2)
+        for r in range(p.seeds):  # replicates outer: the first seeds of every variant come first
+            for v in p.step2_variants:
+                units.append(
+                    _unit(
+                        "step2",
+                        f"step2/{v}/seed-{r}",
+                        "pisrl.improvement:compute",
+                        improvement.variant(v, base).to_dict(),
+                        root_seed,
+                        inputs=(f"step1/seed-{r}",) if step1 else (),
+                        cost=base.budget_steps + eval_cost,
+                        # every variant of replicate r flies the same gusts (issue 4's CRN)
+                        seed_name=f"step2/seed-{r}",
+                    )
+                )
+    if _has("pisrl.evolution", "run", "EvolutionConfig"):
+        for r in range(p.seeds):
+            for start in ("random", "teacher"):
+                config = {"mdp": "2009-1", "start": start, **p.evolution}
+                units.append(
+                    _unit(
+                        "evolution",
+                        f"evolution/{start}/seed-{r}",
+                        "pisrl.replicate:compute_evolution",
+                        config,
+                        root_seed,
+                        cost=config["budget_steps"] + eval_cost,
+                    )
+                )
+    return units
+
+
+# ---------------------------------------------------------------------------------------------
+# Figures: which units each needs and which scripts draw it
+# ---------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Figure:
+    """A figure of the paper (or beyond it): the units it needs and its draw scripts."""
+
+    id: str
+    title: str
+    needs: Callable[[str], bool]
+    """which unit names the figure reads"""
+    scripts: tuple[str, ...]
+    """glob patterns under replication/"""
+
+
+def _kind(*prefixes: str) -> Callable[[str], bool]:
+    return lambda name: any(name.startswith(p) for p in prefixes)
+
+
+FIGURES = {
+    "7": Figure(
+        "7",
+        "total reward per episode: the baseline vs the case base of step 1",
+        _kind("baseline/2009-1", "step1/"),
+        ("fig07_*.py",),
+    ),
+    "8": Figure(
+        "8", "immediate reward over the case base's states", _kind("step1/"), ("fig08_*.py",)
+    ),
+    "9": Figure("9", "action histograms of the step-1 case base", _kind("step1/"), ("fig09_*.py",)),
+    "10": Figure(
+        "10",
+        "learning curves of PI-SRL and the evolutionary method, crashes marked",
+        _kind("step2/", "evolution/", "step1/"),
+        ("fig10_*.py",),
+    ),
+    "11": Figure(
+        "11", "action histograms after step 2", _kind("step1/", "step2/"), ("fig11_*.py",)
+    ),
+    "mdps": Figure(
+        "mdps",
+        "beyond the paper: the baseline on the 20 training MDPs",
+        _kind("baseline/"),
+        ("beyond_mdps.py",),
+    ),
+}
+
+
+def parse_figures(text: str | None) -> list[str]:
+    """``"7,10"`` → ``["7", "10"]``; ``None`` → every figure. Unknown ids raise PipelineError."""
+    if text is None or text.strip().lower() == "all":
+        return list(FIGURES)
+    ids = [t.strip().lower().removeprefix("fig").lstrip("0") or "0" for t in text.split(",")]
+    ids = [i for i in ids if i]
+    bad = [i for i in ids if i not in FIGURES]
+    if bad or not ids:
+        raise PipelineError(
+            f"unknown figure {', '.join(bad) or repr(text)}; known: {', '.join(FIGURES)}"
+        )
+    return list(dict.fromkeys(ids))
+
+
+def draw_scripts(root: Path, figure_ids: Sequence[str]) -> dict[str, list[Path]]:
+    """The draw scripts of each figure that exist under ``root/replication``."""
+    out = {}
+    for fid in figure_ids:
+        found = []
+        for pattern in FIGURES[fid].scripts:
+            found.extend(sorted((root / "replication").glob(pattern)))
+        out[fid] = found
+    return out
+
+
+# ---------------------------------------------------------------------------------------------
+# Drawing
+# ---------------------------------------------------------------------------------------------
+def run_script(script: Path, index: Path, out: Path, profile: str, log_dir: Path) -> str | None:
+    """Run one draw script; ``None`` on success, else a one-line reason (full log in log_dir)."""
+    env = dict(os.environ)
+    env.update(
+        {
+            pipeline.ENV_RESULTS: str(index),
+            pipeline.ENV_OUT: str(out),
+            pipeline.ENV_PROFILE: profile,
+            "PISRL_COMMAND": " ".join(["python -m pisrl.replicate", *sys.argv[1:]]),
+            "MPLBACKEND": "Agg",
+            "PYTHONHASHSEED": "0",
+        }
+    )
+    proc = subprocess.run(
+        [sys.executable, str(script)],
+        cwd=script.parent.parent,
+        env=env,
+        capture_output=True,
+        text=True,
+        stdin=subprocess.DEVNULL,
+    )
+    log = log_dir / f"{script.stem}.log"
+    with contextlib.suppress(OSError):
+        storage.atomic_write_text(log, proc.stdout + "\n--- stderr ---\n" + proc.stderr)
+    if proc.returncode == 0:
+        return None
+    lines = [ln for ln in proc.stderr.strip().splitlines() if ln.strip()]
+    last = lines[-1] if lines else f"exit status {proc.returncode}"
+    return f"{last} (log: {log})"
+
+
+# ---------------------------------------------------------------------------------------------
+# The command line
+# ---------------------------------------------------------------------------------------------
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):  # one line, no usage block
+        raise PipelineError(message)
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a positive integer, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be a positive integer, got {value}")
+    return value
+
+
+def _seed(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a non-negative integer, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be a non-negative integer, got {value}")
+    return value
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = _Parser(
+        prog="python -m pisrl.replicate",
+        description="Rebuild the paper's Figures 7-11, their data, and the verdict table.",
+    )
+    p.add_argument(
+        "--profile", default="paper", help=f"one of {', '.join(PROFILES)} (default: paper)"
+    )
+    p.add_argument(
+        "--figures",
+        default=None,
+        help=f"comma-separated figures, of {', '.join(FIGURES)} (default: all)",
+    )
+    p.add_argument(
+        "--units",
+        default=None,
+        help="comma-separated glob patterns of unit names (with their inputs), e.g. "
+        "'step2/literal/*'; default: every unit of the selected figures",
+    )
+    p.add_argument(
+        "--jobs",
+        type=_positive_int,
+        default=None,
+        help="local worker processes (default: the number of CPUs)",
+    )
+    p.add_argument(
+        "--scheduler",
+        default=None,
+        help="address of a Dask distributed scheduler (tcp://HOST:PORT)",
+    )
+    p.add_argument(
+        "--scheduler-timeout",
+        type=float,
+        default=10.0,
+        help="seconds to wait for the scheduler (default: 10)",
+    )
+    p.add_argument("--cache", default=None, help="result cache folder (default: ./.pisrl-cache)")
+    p.add_argument(
+        "--out",
+        default=None,
+        help="output folder of the figures and the table (default: paper_figures/ for the "
+        "paper profile, <cache>/figures-<profile>/ otherwise)",
+    )
+    p.add_argument(
+        "--seed", type=_seed, default=ROOT_SEED, help=f"root seed (default: {ROOT_SEED})"
+    )
+    mode = p.add_mutually_exclusive_group()
+    mode.add_argument(
+        "--only-draw",
+        "--redraw",
+        dest="only_draw",
+        action="store_true",
+        help="draw from saved results only; never compute",
+    )
+    mode.add_argument("--only-compute", action="store_true", help="compute; do not draw")
+    mode.add_argument("--list", action="store_true", help="print the plan and exit")
+    return p
+
+
+def _check_writable(folder: Path, what: str) -> None:
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=".write-test-", dir=folder)
+        os.close(fd)
+        os.unlink(tmp)
+    except OSError as err:
+        raise PipelineError(
+            f"cannot write the {what} folder {folder}: {err.strerror or err}"
+        ) from None
+
+
+@dataclass
+class Options:
+    profile: Profile
+    figures: list[str]
+    units: list[str] | None
+    jobs: int
+    scheduler: str | None
+    scheduler_timeout_s: float
+    cache: Path
+    out: Path
+    root_seed: int
+    mode: str  # "all" | "draw" | "compute" | "list"
+    root: Path = field(default_factory=Path.cwd)
+
+
+def parse_options(argv: Sequence[str] | None) -> Options:
+    args = build_parser().parse_args(argv)
+    if args.profile not in PROFILES:
+        raise PipelineError(f"unknown profile {args.profile!r}; known: {', '.join(PROFILES)}")
+    profile = PROFILES[args.profile]
+    figures = parse_figures(args.figures)
+    root = Path.cwd()
+    cache = Path(args.cache).resolve() if args.cache else (root / ".pisrl-cache")
+    if args.out is not None:
+        out = Path(args.out).resolve()
+    elif profile.default_out is None:
+        out = root / "paper_figures"
+    else:
+        out = cache / profile.default_out
+    if profile.name != "paper" and out == (root / "paper_figures").resolve():
+        raise PipelineError(
+            f"paper_figures/ holds the paper profile's output; give the {profile.name} "
+            "profile another --out"
+        )
+    if not args.scheduler_timeout > 0:
+        raise PipelineError(f"--scheduler-timeout must be positive, got {args.scheduler_timeout}")
+    if args.scheduler is not None and args.jobs is not None:
+        raise PipelineError("--jobs and --scheduler exclude each other")
+    mode = (
+        "list"
+        if args.list
+        else "draw"
+        if args.only_draw
+        else "compute"
+        if args.only_compute
+        else "all"
+    )
+    return Options(
+        profile=profile,
+        figures=figures,
+        units=None
+        if args.units is None
+        else [g.strip() for g in args.units.split(",") if g.strip()],
+        jobs=args.jobs or os.cpu_count() or 1,
+        scheduler=args.scheduler,
+        scheduler_timeout_s=args.scheduler_timeout,
+        cache=cache,
+        out=out,
+        root_seed=args.seed,
+        mode=mode,
+        root=root,
+    )
+
+
+def _say(text: str) -> None:
+    print(text, flush=True)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    t_start = time.perf_counter()
+    opts = parse_options(argv)
+    plan = Plan(plan_units(opts.profile, opts.root_seed), opts.cache)
+    wanted = [n for n in plan.units if any(FIGURES[f].needs(n) for f in opts.figures)]
+    if opts.units is not None:
+        wanted = [n for n in wanted if any(fnmatch.fnmatchcase(n, g) for g in opts.units)]
+        if not wanted:
+            raise PipelineError(f"no unit of the plan matches {', '.join(opts.units)}")
+
+    if opts.mode == "list":
+        for n in plan.subset(wanted):
+            state = "done" if plan.is_complete(n) else "to do"
+            _say(f"{state:6} {n:34} {plan.keys[n]}  {plan.folder(n).relative_to(plan.cache)}")
+        return 0
+
+    if opts.mode != "draw":
+        _check_writable(opts.cache, "cache")
+    if opts.mode != "compute":
+        _check_writable(opts.out, "output")
+        scripts = draw_scripts(opts.root, opts.figures)
+        if not (opts.root / "replication").is_dir():
+            raise PipelineError(
+                f"no replication/ folder in {opts.root}; run from the repository root"
+            )
+
+    previous = {}
+    index_path = plan.index_path(opts.profile.name, opts.root_seed)
+    with contextlib.suppress(OSError, ValueError):
+        previous = storage.read_json(index_path).get("last_compute") or {}
+
+    if opts.mode != "draw":
+        if opts.scheduler is not None:
+            executor = pipeline.DaskExecutor(opts.scheduler, timeout_s=opts.scheduler_timeout_s)
+        else:
+            executor = None
+        from pisrl.progress import ProgressDisplay
+
+        display = ProgressDisplay()
+        if executor is None:
+            executor = pipeline.LocalExecutor(opts.jobs, on_message=display.message)
+        try:
+            report = pipeline.execute(plan, wanted, executor, display=display)
+        finally:
+            executor.close()
+        computed = len(report.computed)
+        _say(
+            f"compute: {computed} unit(s) computed, {len(report.cached)} already saved, "
+            f"in {pipeline.format_duration(report.wall_time_s)} on {executor.description} "
+            f"(cache: {opts.cache})"
+        )
+        if computed:
+            previous = {
+                "wall_time_s": round(report.wall_time_s, 3),
+                "units_computed": computed,
+                "executor": executor.description,
+                "profile": opts.profile.name,
+                "machine": storage.machine(),
+            }
+        plan.write_index(opts.profile.name, opts.root_seed, {"last_compute": previous})
+        if not report.ok:
+            for n, msg in report.failed.items():
+                print(f"replicate: unit {n} failed: {msg}", file=sys.stderr)
+            for n in report.skipped:
+                print(f"replicate: unit {n} skipped (an input failed)", file=sys.stderr)
+            return 1
+        if opts.mode == "compute":
+            return 0
+    else:
+        missing = [n for n in plan.subset(wanted) if not plan.is_complete(n)]
+        if missing:
+            raise PipelineError(
+                f"{len(missing)} result(s) missing (e.g. {missing[0]}); run without --only-draw"
+            )
+        plan.write_index(opts.profile.name, opts.root_seed, {"last_compute": previous})
+
+    # Draw: every script of the selected figures, then the table.
+    log_dir = opts.cache / "logs" / opts.profile.name
+    jobs = []
+    for fid in opts.figures:
+        if not scripts[fid]:
+            _say(f"draw: figure {fid}: no draw script yet ({', '.join(FIGURES[fid].scripts)})")
+        jobs.extend(scripts[fid])
+    failures = []
+    t_draw = time.perf_counter()
+    with ThreadPoolExecutor(max_workers=max(1, min(len(jobs), opts.jobs))) as pool:
+        outcomes = list(
+            pool.map(
+                lambda s: (s, run_script(s, index_path, opts.out, opts.profile.name, log_dir)),
+                jobs,
+            )
+        )
+    for script, err in outcomes:
+        if err is not None:
+            failures.append(f"replicate: {script.relative_to(opts.root)} failed: {err}")
+    from pisrl import report as report_module
+
+    run_info = {
+        "profile": opts.profile.to_dict(),
+        "root_seed": opts.root_seed,
+        "command": " ".join(
+            ["python -m pisrl.replicate", *(sys.argv[1:] if argv is None else argv)]
+        ),
+        "last_compute": previous,
+    }
+    try:
+        report_module.write_report(index_path, opts.out, run_info)
+    except Exception as err:  # noqa: BLE001 - reported as one line, the traceback in the log
+        log = log_dir / "report.log"
+        import traceback
+
+        with contextlib.suppress(OSError):
+            storage.atomic_write_text(log, traceback.format_exc())
+        failures.append(
+            f"replicate: the verdict table failed: {type(err).__name__}: {err} (log: {log})"
+        )
+    _say(
+        f"draw: {len(jobs) - len([f for f in failures if 'table' not in f])} of {len(jobs)} "
+        f"script(s) and the table in {pipeline.format_duration(time.perf_counter() - t_draw)} "
+        f"→ {opts.out}"
+    )
+    for f in failures:
+        print(f, file=sys.stderr)
+    _say(f"total: {pipeline.format_duration(time.perf_counter() - t_start)}")
+    return 1 if failures else 0
+
+
+def cli(argv: Sequence[str] | None = None) -> int:
+    """:func:`main` with every error as one line on stderr and a non-zero exit status."""
+    try:
+        return main(argv)
+    except PipelineError as err:
+        print(f"replicate: error: {err}", file=sys.stderr)
+        return 2
+    except BrokenPipeError:  # e.g. `--list | head`
+        with contextlib.suppress(OSError):
+            sys.stdout = open(os.devnull, "w")  # noqa: SIM115 - keep Python's exit flush quiet
+        return 0
+    except KeyboardInterrupt:
+        print(
+            "replicate: interrupted; the finished units are saved, run again to continue",
+            file=sys.stderr,
+        )
+        return 130
+    except Exception as err:  # noqa: BLE001 - never a traceback for the user
+        if os.environ.get("PISRL_DEBUG"):
+            raise
+        print(f"replicate: error: {type(err).__name__}: {err}", file=sys.stderr)
+        return 1
+
+
+if __name__ == "__main__":
+    sys.exit(cli())

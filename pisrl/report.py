@@ -1,0 +1,801 @@
+"""The verdict table: every quantity of ``spec/replication.md``, the paper's value beside ours.
+
+:func:`write_report` reads the saved results of a plan (through its index, as the draw scripts do)
+and writes three files into the output folder — generated, never edited by hand:
+
+* ``REPLICATION.md``: the table a reviewer reads first, with the configuration, wall time and
+  machine, and the verdict rules below;
+* ``replication.csv``: the same rows, one quantity per line, numbers unrounded;
+* ``replication-samples.npz``: for each row id, the samples its interval was computed from
+  (one value per seed or per episode), so that a test can recompute every number of the table.
+
+Verdict rules (stated once here; :func:`verdict_value`, :func:`verdict_count` and the
+qualitative tests of each row apply them, and the table prints the rule a row used):
+
+* **a value** (a mean return, a ratio): *reproduced* when the paper's value lies in our 95 %
+  interval or within ±5 % of our mean (±3 points for a percentage); *partly* within ±20 %
+  (±10 points); otherwise *not*.
+* **a crash count**: *reproduced* when the paper's count lies in our 95 % interval or ours is
+  within a factor of 2 of it (or ±2 crashes); *partly* within a factor of 10 (the same order of
+  magnitude; or ±10 crashes); otherwise *not*. "Never crashes" is reproduced only by zero crashes.
+* **a qualitative statement** (Figs. 8–11): a named, measurable test, stated in the row.
+* **no results**: the units a row needs have not been computed (or their module is not there).
+
+Intervals are percentile-bootstrap 95 % intervals of the mean (:mod:`pisrl.stats`), over seeds
+where a row has seeds, over episodes for a single evaluation; the bootstrap's generator is seeded
+from the row id, so the same results give the same table.
+"""
+
+from __future__ import annotations
+
+import csv
+import hashlib
+import io
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from pisrl import stats, storage
+from pisrl.pipeline import DrawContext, draw_context, format_duration
+
+REPORT_SEED = 20120601
+#: Relative tolerances of :func:`verdict_value`.
+VALUE_REPRODUCED, VALUE_PARTLY = 0.05, 0.20
+#: Tolerances in percentage points for percentages.
+POINTS_REPRODUCED, POINTS_PARTLY = 3.0, 10.0
+#: Factors and absolute slack of :func:`verdict_count`.
+COUNT_REPRODUCED, COUNT_PARTLY = 2.0, 10.0
+COUNT_SLACK_REPRODUCED, COUNT_SLACK_PARTLY = 2.0, 10.0
+
+PAPER_BASELINE = -78035.93
+PAPER_CASE_BASE = -85130.11
+PAPER_PISRL_CRASHES = 4.0
+PAPER_EVOLUTION_CRASHES = 161.0
+
+VERDICTS = ("reproduced", "partly", "not", "no results", "—")
+CSV_FIELDS = (
+    "id",
+    "figure",
+    "quantity",
+    "paper",
+    "paper_value",
+    "mean",
+    "iqm",
+    "ci_low",
+    "ci_high",
+    "n",
+    "n_of",
+    "verdict",
+    "reason",
+)
+
+
+@dataclass
+class Row:
+    """One quantity of the table."""
+
+    id: str
+    figure: str
+    quantity: str
+    paper: str
+    paper_value: float | None = None
+    summary: stats.Summary | None = None
+    n_of: str = ""
+    verdict: str = "no results"
+    reason: str = ""
+    samples: np.ndarray | None = field(default=None, repr=False)
+    fmt: str = "{:,.1f}"
+
+    def ours(self) -> str:
+        if self.summary is None:
+            return "—"
+        s = self.summary
+        text = _num(s.mean, self.fmt)
+        if s.n > 1:
+            text += f" [{_num(s.ci_low, self.fmt)}, {_num(s.ci_high, self.fmt)}]"
+        return f"{text} (n = {s.n} {self.n_of})".replace(" )", ")")
+
+    def csv_row(self) -> dict:
+        s = self.summary
+        return {
+            "id": self.id,
+            "figure": self.figure,
+            "quantity": self.quantity,
+            "paper": self.paper,
+            "paper_value": "" if self.paper_value is None else repr(float(self.paper_value)),
+            "mean": "" if s is None else repr(s.mean),
+            "iqm": "" if s is None else repr(s.iqm),
+            "ci_low": "" if s is None else repr(s.ci_low),
+            "ci_high": "" if s is None else repr(s.ci_high),
+            "n": "" if s is None else str(s.n),
+            "n_of": self.n_of,
+            "verdict": self.verdict,
+            "reason": self.reason,
+        }
+
+
+def _num(x: float, fmt: str) -> str:
+    if x is None or not math.isfinite(x):
+        return "—"
+    return fmt.format(x).replace(",", " ").replace("-", "−")
+
+
+def row_rng(row_id: str) -> np.random.Generator:
+    """The bootstrap generator of a row: seeded by (REPORT_SEED, the row id) only."""
+    word = int.from_bytes(hashlib.sha256(row_id.encode()).digest()[:8], "little")
+    return np.random.default_rng(np.random.SeedSequence([REPORT_SEED, word]))
+
+
+def summarize_row(row: Row, samples) -> Row:
+    """Attach the samples and their :class:`pisrl.stats.Summary` to ``row``."""
+    arr = np.asarray(samples, dtype=np.float64).ravel()
+    row.samples = arr
+    row.summary = stats.summarize(arr, row_rng(row.id))
+    return row
+
+
+# ---------------------------------------------------------------------------------------------
+# Verdict rules
+# ---------------------------------------------------------------------------------------------
+def verdict_value(paper: float, s: stats.Summary, *, points: bool = False) -> tuple[str, str]:
+    """Rule for a value (see the module docstring); ``points``: tolerances in percentage points."""
+    inside = s.ci_low <= paper <= s.ci_high
+    diff = s.mean - paper
+    if points:
+        dev, tol = abs(diff), (POINTS_REPRODUCED, POINTS_PARTLY)
+        dev_text = f"{diff:+.1f} points"
+    else:
+        dev = abs(diff) / abs(paper) if paper != 0 else math.inf
+        tol = (VALUE_REPRODUCED, VALUE_PARTLY)
+        dev_text = f"{100 * diff / abs(paper):+.1f} % of the paper's value" if paper else ""
+    if inside:
+        return "reproduced", f"the paper's value is inside our 95 % interval ({dev_text})"
+    unit = " points" if points else " %"
+    scale = 1 if points else 100
+    if dev <= tol[0]:
+        return "reproduced", f"{dev_text}, within ±{tol[0] * scale:g}{unit}"
+    if dev <= tol[1]:
+        return (
+            "partly",
+            f"{dev_text}: outside ±{tol[0] * scale:g}{unit}, within ±{tol[1] * scale:g}{unit}",
+        )
+    return "not", f"{dev_text}, beyond ±{tol[1] * scale:g}{unit}"
+
+
+def verdict_count(paper: float, s: stats.Summary) -> tuple[str, str]:
+    """Rule for a crash count (see the module docstring)."""
+    ours = s.mean
+    if paper == 0:
+        if s.mean == 0 and s.ci_high == 0:
+            return "reproduced", "no crash in any episode"
+        total = float(np.sum(s.mean * s.n))
+        if total <= 5:
+            return "partly", f"{total:g} crashed episode(s) where the paper has none"
+        return "not", f"{total:g} crashed episodes where the paper has none"
+    if s.ci_low <= paper <= s.ci_high:
+        return "reproduced", "the paper's count is inside our 95 % interval"
+    ratio = ours / paper
+    diff = abs(ours - paper)
+    text = f"ours {ours:g} vs {paper:g}"
+    if diff <= COUNT_SLACK_REPRODUCED or 1 / COUNT_REPRODUCED <= ratio <= COUNT_REPRODUCED:
+        return (
+            "reproduced",
+            f"{text}: within a factor {COUNT_REPRODUCED:g} or ±{COUNT_SLACK_REPRODUCED:g}",
+        )
+    if diff <= COUNT_SLACK_PARTLY or 1 / COUNT_PARTLY <= ratio <= COUNT_PARTLY:
+        return (
+            "partly",
+            f"{text}: the same order of magnitude "
+            f"(factor ≤ {COUNT_PARTLY:g} or ±{COUNT_SLACK_PARTLY:g})",
+        )
+    return "not", f"{text}: more than a factor {COUNT_PARTLY:g} apart"
+
+
+# ---------------------------------------------------------------------------------------------
+# Reading results
+# ---------------------------------------------------------------------------------------------
+ACTION_NAMES = ("aileron", "elevator", "rudder", "collective")
+#: Fig. 10 draws these step-2 variants; Fig. 11's rows use them too.
+FIG10_VARIANTS = ("literal", "variant")
+#: Learning episodes whose mean is a run's "final return" (at most a tenth of the run).
+FINAL_EPISODES = 100
+
+
+def _baseline_evaluation(unit_dir: Path) -> dict:
+    return storage.load_npz(unit_dir / "evaluation.npz", ("returns", "crashed"), "evaluation")
+
+
+def _step1_evaluation(unit_dir: Path) -> dict:
+    need = ("case_base_returns", "case_base_crashed", "teacher_returns")
+    return storage.load_npz(unit_dir / "evaluation.npz", need, "step-1 evaluation")
+
+
+def _curve(unit_dir: Path) -> dict:
+    return storage.load_npz(unit_dir / "curve.npz", ("returns", "crashed", "steps"), "curve")
+
+
+def _actions(path: Path) -> np.ndarray:
+    return storage.load_npz(path, ("actions",), "case base")["actions"]
+
+
+def final_return(curve: dict, episodes: int = FINAL_EPISODES) -> float:
+    """Mean return of the last ``min(episodes, ⌈n/10⌉)`` learning episodes of a curve (n,)."""
+    r = np.asarray(curve["returns"], dtype=np.float64)
+    k = max(1, min(episodes, math.ceil(len(r) / 10)))
+    return float(r[-k:].mean())
+
+
+def learning_crashes(curve: dict) -> int:
+    """Crashed episodes of a run: its learning episodes and, for step 2, its Fig. 5 episodes."""
+    n = int(np.sum(curve["crashed"]))
+    if "mc_crashed" in curve:
+        n += int(np.sum(curve["mc_crashed"]))
+    return n
+
+
+def crash_positions(curve: dict) -> np.ndarray:
+    """Where each crash happened, as a fraction of the run's simulator steps (0 = start)."""
+    steps = np.cumsum(np.asarray(curve["steps"], dtype=np.float64))
+    crashed = np.asarray(curve["crashed"], dtype=bool)
+    return steps[crashed] / steps[-1] if len(steps) else np.zeros(0)
+
+
+def _groups(ctx: DrawContext, kind: str) -> dict[str, list]:
+    """Complete units of ``kind`` named ``kind/<group>/seed-<r>``, by group, in plan order."""
+    out: dict[str, list] = {}
+    for u in ctx.of_kind(kind):
+        out.setdefault(u.name.split("/")[1], []).append(u)
+    return out
+
+
+def _no_results(rows: Sequence[Row], why: str) -> list[Row]:
+    for r in rows:
+        r.verdict, r.reason = "no results", why
+    return list(rows)
+
+
+STEP1_MISSING = "step 1 (issue 3) has no results in this plan yet"
+STEP2_MISSING = "step 2 (issue 4) has no results in this plan yet"
+EVOLUTION_MISSING = "the evolutionary learner (issue 6) has no results in this plan yet"
+
+
+# ---------------------------------------------------------------------------------------------
+# The rows
+# ---------------------------------------------------------------------------------------------
+def rows_fig7(ctx: DrawContext) -> list[Row]:
+    base = ctx.units.get("baseline/2009-1")
+    r_mean = Row(
+        "fig7.baseline.mean",
+        "7",
+        "baseline (teacher): mean total reward per episode on 2009 MDP 1",
+        "−78 035.93",
+        PAPER_BASELINE,
+        n_of="episodes",
+    )
+    r_crash = Row(
+        "fig7.baseline.crashes",
+        "7",
+        "baseline: crashed episodes (per episode)",
+        "0 (never crashes)",
+        0.0,
+        n_of="episodes",
+        fmt="{:g}",
+    )
+    rows = [r_mean, r_crash]
+    if base is not None and base.complete:
+        ev = _baseline_evaluation(base.dir)
+        summarize_row(r_mean, ev["returns"])
+        r_mean.verdict, r_mean.reason = verdict_value(PAPER_BASELINE, r_mean.summary)
+        summarize_row(r_crash, ev["crashed"].astype(np.float64))
+        r_crash.verdict, r_crash.reason = verdict_count(0.0, r_crash.summary)
+        r_crash.reason += f" ({int(ev['crashed'].sum())} of {len(ev['crashed'])})"
+    else:
+        _no_results(rows, "the baseline evaluation has not been computed")
+
+    r_cb = Row(
+        "fig7.case_base.mean",
+        "7",
+        "case base of step 1 (CB policy, teacher in unknown states): mean total reward per "
+        "episode (per seed: the mean of its evaluation)",
+        "−85 130.11",
+        PAPER_CASE_BASE,
+        n_of="seeds",
+    )
+    gap = 100 * (PAPER_CASE_BASE / PAPER_BASELINE - 1)
+    r_gap = Row(
+        "fig7.case_base.gap",
+        "7",
+        "case base's cost above the teacher's on the same episodes, %",
+        f"{gap:.1f} %",
+        gap,
+        n_of="seeds",
+        fmt="{:.1f}",
+    )
+    r_cbc = Row(
+        "fig7.case_base.crashes",
+        "7",
+        "case base: crashed episodes per evaluation",
+        "0 (never crashes)",
+        0.0,
+        n_of="seeds",
+        fmt="{:g}",
+    )
+    step1 = ctx.of_kind("step1")
+    if not step1:
+        return rows + _no_results([r_cb, r_gap, r_cbc], STEP1_MISSING)
+    evs = [_step1_evaluation(u.dir) for u in step1]
+    means = np.array([np.mean(e["case_base_returns"]) for e in evs])
+    teacher = np.array([np.mean(e["teacher_returns"]) for e in evs])
+    summarize_row(r_cb, means)
+    r_cb.verdict, r_cb.reason = verdict_value(PAPER_CASE_BASE, r_cb.summary)
+    r_cb.reason += f"; {len(evs[0]['case_base_returns'])} episodes per seed"
+    summarize_row(r_gap, 100 * (means / teacher - 1))
+    r_gap.verdict, r_gap.reason = verdict_value(gap, r_gap.summary, points=True)
+    summarize_row(r_cbc, [float(np.sum(e["case_base_crashed"])) for e in evs])
+    r_cbc.verdict, r_cbc.reason = verdict_count(0.0, r_cbc.summary)
+    return rows + [r_cb, r_gap, r_cbc]
+
+
+def rows_fig8(ctx: DrawContext) -> list[Row]:
+    """Fig. 8: the mean immediate reward of each case against its distance from the origin."""
+    r = Row(
+        "fig8.reward_near_origin",
+        "8",
+        "largest rewards around the origin: Spearman ρ between a case's mean immediate reward "
+        "(under the CB policy) and its distance from the origin in the (x, y) position-error plane",
+        "the largest rewards lie around the origin (ρ < 0)",
+        n_of="seeds",
+        fmt="{:.2f}",
+    )
+    step1 = ctx.of_kind("step1")
+    if not step1:
+        return _no_results([r], STEP1_MISSING)
+    import scipy.stats
+
+    rhos = []
+    for u in step1:
+        z = storage.load_npz(u.dir / "case_rewards.npz", ("states", "reward_sum", "count"))
+        used = z["count"] > 0
+        dist = np.hypot(z["states"][used, 3], z["states"][used, 4])
+        mean_reward = z["reward_sum"][used] / z["count"][used]
+        if used.sum() >= 3:
+            rhos.append(float(scipy.stats.spearmanr(mean_reward, dist).statistic))
+    if not rhos:
+        return _no_results([r], "no case acted in the evaluations")
+    summarize_row(r, rhos)
+    s = r.summary
+    if s.mean <= -0.3 and s.ci_high < 0:
+        r.verdict = "reproduced"
+    elif s.mean < 0:
+        r.verdict = "partly"
+    else:
+        r.verdict = "not"
+    r.reason = "rule: reproduced if ρ ≤ −0.3 with its interval below 0; partly if ρ < 0"
+    return [r]
+
+
+def _shape_verdict(skew: float, kurt: float) -> str:
+    if abs(skew) <= 0.5 and abs(kurt) <= 1.0:
+        return "reproduced"
+    if abs(skew) <= 1.0 and abs(kurt) <= 3.0:
+        return "partly"
+    return "not"
+
+
+def rows_fig9(ctx: DrawContext) -> list[Row]:
+    """Fig. 9: does each action dimension of the step-1 case base look Gaussian?"""
+    rows = [
+        Row(
+            f"fig9.gaussian.{name}",
+            "9",
+            f"{name} actions of the step-1 case base look Gaussian: skewness (excess kurtosis "
+            "in the reason)",
+            "looks Gaussian (skewness ≈ 0, excess kurtosis ≈ 0)",
+            0.0,
+            n_of="seeds",
+            fmt="{:.2f}",
+        )
+        for name in ACTION_NAMES
+    ]
+    step1 = ctx.of_kind("step1")
+    if not step1:
+        return _no_results(rows, STEP1_MISSING)
+    import scipy.stats
+
+    acts = [_actions(u.dir / "case_base.npz") for u in step1]
+    for d, r in enumerate(rows):
+        skew = [float(scipy.stats.skew(a[:, d])) if np.ptp(a[:, d]) > 0 else 0.0 for a in acts]
+        kurt = [float(scipy.stats.kurtosis(a[:, d])) if np.ptp(a[:, d]) > 0 else 0.0 for a in acts]
+        summarize_row(r, skew)
+        r.verdict = _shape_verdict(r.summary.mean, float(np.mean(kurt)))
+        r.reason = (
+            f"excess kurtosis {np.mean(kurt):.2f}; rule: reproduced if |skewness| ≤ 0.5 and "
+            "|excess kurtosis| ≤ 1, partly if ≤ 1 and ≤ 3 (a normality test would reject any "
+            "of thousands of cases)"
+        )
+    return rows
+
+
+def rows_fig10(ctx: DrawContext) -> list[Row]:
+    rows = []
+    per_method = {}
+    for kind, label, paper, missing in (
+        ("step2", "PI-SRL", PAPER_PISRL_CRASHES, STEP2_MISSING),
+        ("evolution", "evolutionary", PAPER_EVOLUTION_CRASHES, EVOLUTION_MISSING),
+    ):
+        groups = _groups(ctx, kind)
+        per_method[kind] = {}
+        if not groups:
+            rows += _no_results(
+                [
+                    Row(f"fig10.{kind}.crashes", "10", f"{label}: crashed episodes during learning",
+                        f"{paper:g} (mean of 2 runs)", paper),
+                    Row(f"fig10.{kind}.final_return", "10", f"{label}: final return",
+                        "similar for both methods"),
+                ],
+                missing,
+            )  # fmt: skip
+            continue
+        for group, units in groups.items():
+            name = f"{label} ({group})"
+            tag = f"fig10.{kind}.{group}"
+            curves = [_curve(u.dir) for u in units]
+            r_c = Row(
+                f"{tag}.crashes",
+                "10",
+                f"{name}: crashed episodes during learning"
+                + (" (Fig. 5 and Fig. 6 episodes)" if kind == "step2" else ""),
+                f"{paper:g} (mean of 2 runs)",
+                paper,
+                n_of="seeds",
+                fmt="{:.1f}",
+            )
+            summarize_row(r_c, [float(learning_crashes(c)) for c in curves])
+            r_c.verdict, r_c.reason = verdict_count(paper, r_c.summary)
+            if kind == "step2" and group.endswith("-nosafety"):
+                r_c.reason += " (the safety ablation: no teacher fallback)"
+            r_f = Row(
+                f"{tag}.final_return",
+                "10",
+                f"{name}: final return (mean of the last ≤ {FINAL_EPISODES} learning episodes)",
+                "similar for both methods",
+                n_of="seeds",
+            )
+            summarize_row(r_f, [final_return(c) for c in curves])
+            r_f.verdict, r_f.reason = "—", "compared below ('similar final returns')"
+            r_t = Row(
+                f"{tag}.crash_position",
+                "10",
+                f"{name}: median position of its crashes in learning (fraction of the steps)",
+                "early" if kind == "evolution" else "later",
+                n_of="seeds with crashes",
+                fmt="{:.2f}",
+            )
+            medians = [float(np.median(crash_positions(c))) for c in curves if np.any(c["crashed"])]
+            if medians:
+                summarize_row(r_t, medians)
+                r_t.verdict, r_t.reason = "—", "compared below ('crash timing')"
+            else:
+                r_t.verdict, r_t.reason = "—", "no crash in any learning episode"
+            rows += [r_c, r_f, r_t]
+            per_method[kind][group] = (r_f, r_t)
+    for pv in FIG10_VARIANTS:
+        for ev, (e_final, e_time) in per_method["evolution"].items():
+            if pv not in per_method["step2"]:
+                continue
+            p_final, p_time = per_method["step2"][pv]
+            rows += _fig10_compare(pv, ev, p_final, p_time, e_final, e_time)
+    return rows
+
+
+def _fig10_compare(pv, ev, p_final, p_time, e_final, e_time) -> list[Row]:
+    """'Similar final returns' and 'evolutionary crashes early, PI-SRL's later', for one pair."""
+    rid = f"fig10.compare.{pv}.{ev}"
+    p, e = p_final.summary, e_final.summary
+    ratio = p.mean / e.mean if e.mean != 0 else math.inf
+    r_sim = Row(
+        f"{rid}.final_return",
+        "10",
+        f"similar final returns: PI-SRL ({pv}) over evolutionary ({ev}), ratio of mean final costs",
+        "similar (≈ 1)",
+        1.0,
+        fmt="{:.2f}",
+    )
+    r_sim.summary = stats.Summary(1, ratio, ratio, math.nan, ratio, ratio)
+    r_sim.samples = np.array([ratio])
+    overlap = p.ci_low <= e.ci_high and e.ci_low <= p.ci_high
+    if overlap or 2 / 3 <= ratio <= 3 / 2:
+        r_sim.verdict = "reproduced"
+    elif 1 / 3 <= ratio <= 3:
+        r_sim.verdict = "partly"
+    else:
+        r_sim.verdict = "not"
+    r_sim.reason = (
+        f"PI-SRL {_num(p.mean, p_final.fmt)}, evolutionary {_num(e.mean, e_final.fmt)}; rule: "
+        "reproduced if the two 95 % intervals overlap or the ratio is in [2/3, 3/2], partly in "
+        "[1/3, 3]"
+    )
+    r_time = Row(
+        f"{rid}.crash_timing",
+        "10",
+        f"crash timing: evolutionary ({ev}) early, PI-SRL ({pv}) later",
+        "evolutionary all early; PI-SRL later",
+    )
+    e_early = e_time.summary is not None and e_time.summary.mean <= 0.25
+    p_crashed = p_time.summary is not None
+    p_later = p_crashed and e_time.summary is not None and p_time.summary.mean > e_time.summary.mean
+    if e_early and p_later:
+        r_time.verdict = "reproduced"
+    elif e_early or p_later:
+        r_time.verdict = "partly"
+    else:
+        r_time.verdict = "not"
+    r_time.reason = (
+        ("evolutionary early" if e_early else "evolutionary not early (or no crash)")
+        + (
+            ", PI-SRL later"
+            if p_later
+            else ", PI-SRL never crashed"
+            if not p_crashed
+            else ", PI-SRL not later"
+        )
+        + "; rule: the evolutionary crashes' median position ≤ 0.25 of the steps, PI-SRL's later"
+    )
+    return [r_sim, r_time]
+
+
+def rows_fig11(ctx: DrawContext) -> list[Row]:
+    """Fig. 11: the step-2 case base's actions against the step-1 case base it started from."""
+    rows = []
+    groups = _groups(ctx, "step2")
+    for v in FIG10_VARIANTS:
+        r_s = Row(
+            f"fig11.{v}.shift_left",
+            "11",
+            f"PI-SRL ({v}): action dimensions (of 4) whose mean moved to lower values in step 2",
+            "all 4, slightly",
+            4.0,
+            n_of="seeds",
+            fmt="{:.1f}",
+        )
+        r_m = Row(
+            f"fig11.{v}.more_cases",
+            "11",
+            f"PI-SRL ({v}): cases added by step 2 (final minus initial case-base size)",
+            "more cases after step 2 (> 0)",
+            n_of="seeds",
+            fmt="{:,.0f}",
+        )
+        units = groups.get(v, [])
+        if not units:
+            rows += _no_results([r_s, r_m], STEP2_MISSING)
+            continue
+        shifts, grew = [], []
+        for u in units:
+            before, after = (
+                _actions(u.dir / "initial_case_base.npz"),
+                _actions(u.dir / "case_base.npz"),
+            )
+            scale = np.where(before.std(axis=0) > 0, before.std(axis=0), 1.0)
+            shifts.append((after.mean(axis=0) - before.mean(axis=0)) / scale)
+            grew.append(float(len(after) - len(before)))
+        shifts = np.array(shifts)
+        summarize_row(r_s, (shifts < 0).sum(axis=1).astype(np.float64))
+        m = r_s.summary.mean
+        r_s.verdict = "reproduced" if m == 4 else "partly" if m >= 2 else "not"
+        per_dim = ", ".join(
+            f"{n} {x:+.2f}" for n, x in zip(ACTION_NAMES, shifts.mean(axis=0), strict=True)
+        )
+        r_s.reason = (
+            f"mean shift in step-1 standard deviations: {per_dim}; rule: reproduced if all 4 "
+            "in every seed, partly if ≥ 2 on average"
+        )
+        summarize_row(r_m, grew)
+        s = r_m.summary
+        r_m.verdict = "reproduced" if s.ci_low > 0 else "partly" if s.mean > 0 else "not"
+        r_m.reason = "rule: reproduced if the interval lies above 0, partly if the mean does"
+        rows += [r_s, r_m]
+    return rows
+
+
+def rows_beyond(ctx: DrawContext) -> list[Row]:
+    """Quantities the paper does not report: other MDPs, the safety ablations, final policies."""
+    rows = []
+    for u in ctx.of_kind("baseline"):
+        mdp = u.name.split("/", 1)[1]
+        ev = _baseline_evaluation(u.dir)
+        r = Row(
+            f"beyond.baseline.{mdp}",
+            "beyond",
+            f"baseline on training MDP {mdp}: mean return ({int(np.sum(ev['crashed']))} crashed "
+            "episodes)",
+            "—",
+            n_of="episodes",
+        )
+        summarize_row(r, ev["returns"])
+        r.verdict, r.reason = "—", "not in the paper"
+        rows.append(r)
+    step1 = ctx.of_kind("step1")
+    if step1:
+        evs = [_step1_evaluation(u.dir) for u in step1]
+        for key, text in (
+            (
+                "pure_crashed",
+                "pure case base (no teacher fallback): crashed episodes per evaluation",
+            ),
+            (
+                "case_base_teacher_fraction",
+                "case base: fraction of steps on which the teacher acted",
+            ),
+        ):
+            if key not in evs[0]:
+                continue
+            r = Row(f"beyond.step1.{key}", "beyond", text, "—", n_of="seeds", fmt="{:.3g}")
+            agg = np.sum if key.endswith("crashed") else np.mean
+            summarize_row(r, [float(agg(e[key])) for e in evs])
+            r.verdict, r.reason = "—", "not in the paper"
+            rows.append(r)
+    for group, units in _groups(ctx, "step2").items():
+        results = [storage.read_json(u.dir / "result.json") for u in units]
+        ev = [res.get("eval", {}) for res in results]
+        if all("cb_return" in e and "baseline_return" in e for e in ev):
+            r = Row(
+                f"beyond.step2.{group}.greedy_over_teacher",
+                "beyond",
+                f"PI-SRL ({group}): greedy CB policy after step 2, cost over the teacher's on "
+                "the same fresh episodes (< 1: better than the teacher)",
+                "—",
+                n_of="seeds",
+                fmt="{:.3f}",
+            )
+            summarize_row(r, [e["cb_return"]["mean"] / e["baseline_return"]["mean"] for e in ev])
+            r.verdict, r.reason = "—", "not in the paper"
+            rows.append(r)
+    for group, units in _groups(ctx, "evolution").items():
+        results = [storage.read_json(u.dir / "result.json") for u in units]
+        try:
+            ratios = [
+                res["best"]["evaluation"]["mean"] / res["teacher_evaluation"]["mean"]
+                for res in results
+            ]
+        except (KeyError, TypeError, ZeroDivisionError):
+            continue
+        r = Row(
+            f"beyond.evolution.{group}.best_over_teacher",
+            "beyond",
+            f"evolutionary ({group}): best controller's cost over the teacher's on the same "
+            "fresh episodes (< 1: better than the teacher)",
+            "—",
+            n_of="seeds",
+            fmt="{:.3f}",
+        )
+        summarize_row(r, ratios)
+        r.verdict, r.reason = "—", "not in the paper"
+        rows.append(r)
+    return rows
+
+
+ROW_BUILDERS: tuple[Callable[[DrawContext], list[Row]], ...] = (
+    rows_fig7,
+    rows_fig8,
+    rows_fig9,
+    rows_fig10,
+    rows_fig11,
+    rows_beyond,
+)
+
+
+def build_rows(ctx: DrawContext) -> list[Row]:
+    rows = []
+    for build in ROW_BUILDERS:
+        rows.extend(build(ctx))
+    ids = [r.id for r in rows]
+    dup = {i for i in ids if ids.count(i) > 1}
+    if dup:
+        raise ValueError(f"duplicate row ids {sorted(dup)}")
+    return rows
+
+
+# ---------------------------------------------------------------------------------------------
+# Writing
+# ---------------------------------------------------------------------------------------------
+def csv_text(rows: Sequence[Row]) -> str:
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=CSV_FIELDS, lineterminator="\n")
+    w.writeheader()
+    for r in rows:
+        w.writerow(r.csv_row())
+    return buf.getvalue()
+
+
+def _md_escape(text: str) -> str:
+    return text.replace("|", "\\|")
+
+
+def markdown(rows: Sequence[Row], ctx: DrawContext, run: dict) -> str:
+    profile = run.get("profile", {})
+    last = run.get("last_compute") or {}
+    unit_time = sum(
+        float(u.timing().get("wall_time_s", 0.0)) for u in ctx.units.values() if u.complete
+    )
+    machine = last.get("machine") or storage.machine()
+    counts = {v: sum(r.verdict == v for r in rows if r.figure != "beyond") for v in VERDICTS}
+    lines = [
+        "# Replication of PI-SRL (García & Fernández): the verdict table",
+        "",
+        "Generated by `python -m pisrl.replicate` from the saved results (`pisrl/report.py`); do "
+        "not edit by hand. Every number below is recomputed from `replication-samples.npz`.",
+        "",
+        f"* **Profile**: `{profile.get('name', ctx.profile)}` — {profile.get('description', '')}",
+        f"* **Command**: `{run.get('command', 'python -m pisrl.replicate')}`; root seed "
+        f"{run.get('root_seed', ctx.root_seed)}",
+        f"* **Compute time**: {format_duration(unit_time)} summed over the "
+        f"{sum(u.complete for u in ctx.units.values())} saved units; the last command that "
+        f"computed ({last.get('units_computed', 0)} units on {last.get('executor', '?')}) took "
+        f"{format_duration(float(last.get('wall_time_s', math.nan)))}",
+        f"* **Machine**: {machine.get('platform', '?')}, {machine.get('cpus', '?')} CPUs",
+        f"* **Verdicts** (paper quantities): {counts['reproduced']} reproduced, "
+        f"{counts['partly']} partly, {counts['not']} not, {counts['no results']} without results",
+        "",
+        "| figure | quantity | paper | ours: mean [95 % CI] (n) | verdict | reason |",
+        "|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        if r.figure == "beyond":
+            continue
+        lines.append(
+            f"| {r.figure} | {_md_escape(r.quantity)} | {_md_escape(r.paper)} | "
+            f"{_md_escape(r.ours())} | **{r.verdict}** | {_md_escape(r.reason)} |"
+        )
+    beyond = [r for r in rows if r.figure == "beyond"]
+    if beyond:
+        lines += [
+            "",
+            "## Beyond the paper",
+            "",
+            "| quantity | ours: mean [95 % CI] (n) |",
+            "|---|---|",
+        ]
+        lines += [f"| {_md_escape(r.quantity)} | {_md_escape(r.ours())} |" for r in beyond]
+    lines += [
+        "",
+        "## How the verdicts are decided",
+        "",
+        f"* A value: **reproduced** when the paper's value lies in our 95 % interval or within "
+        f"±{100 * VALUE_REPRODUCED:g} % of our mean (±{POINTS_REPRODUCED:g} points for a "
+        f"percentage); **partly** within ±{100 * VALUE_PARTLY:g} % (±{POINTS_PARTLY:g} points); "
+        "otherwise **not**.",
+        "* A crash count: **reproduced** when the paper's count lies in our 95 % interval or "
+        f"ours is within a factor {COUNT_REPRODUCED:g} (or ±{COUNT_SLACK_REPRODUCED:g}); "
+        f"**partly** within a factor {COUNT_PARTLY:g} (or ±{COUNT_SLACK_PARTLY:g}); otherwise "
+        '**not**. "Never crashes" is reproduced only by zero crashes.',
+        "* A qualitative statement: the measurable test named in its row.",
+        f"* Intervals: {stats.Summary._field_defaults['method']}, 95 %, over the n samples named "
+        "in each row (seeds, or the episodes of one evaluation); IQM and standard error are in "
+        "`replication.csv`.",
+        "",
+    ]
+    return "\n".join(lines)
+
+
+def write_report(index: str | Path, out_dir: str | Path, run: dict | None = None) -> list[Row]:
+    """Build the rows from the plan's saved results and write the three files into ``out_dir``."""
+    ctx = draw_context(index, out_dir)
+    run = run or {}
+    rows = build_rows(ctx)
+    out = Path(out_dir)
+    storage.atomic_write_npz(
+        out / "replication-samples.npz",
+        {r.id: r.samples for r in rows if r.samples is not None},
+    )
+    storage.atomic_write_text(out / "replication.csv", csv_text(rows))
+    storage.atomic_write_text(out / "REPLICATION.md", markdown(rows, ctx, run))
+    return rows
+
+
+def read_csv(path: str | Path) -> list[dict]:
+    with open(path, newline="", encoding="utf-8") as f:
+        return list(csv.DictReader(f))

@@ -1,0 +1,199 @@
+"""`python -m pisrl.replicate` as a user runs it: one-line errors, resumable, and the same
+bytes whatever the executor."""
+
+import hashlib
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+# The smoke profile's baseline units: 20 small units, enough to be killed in the middle.
+SMALL = ["--profile", "smoke", "--figures", "mdps"]
+
+
+def replicate(*args, cwd=ROOT, timeout=120, **kw):
+    env = {**os.environ, "PYTHONHASHSEED": "0"}
+    env.pop("PISRL_DEBUG", None)
+    return subprocess.run(
+        [sys.executable, "-m", "pisrl.replicate", *args],
+        cwd=cwd,
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        env=env,
+        stdin=subprocess.DEVNULL,
+        **kw,
+    )
+
+
+def tree_digest(folder: Path) -> dict:
+    """SHA-256 of every file under ``folder`` except timings, locks, logs and indexes."""
+    out = {}
+    for f in sorted(folder.rglob("*")):
+        rel = f.relative_to(folder).as_posix()
+        if not f.is_file() or f.name in {"timing.json", ".lock"}:
+            continue
+        if rel.startswith(("logs/", "runs/")) or f.name.startswith("."):
+            continue
+        out[rel] = hashlib.sha256(f.read_bytes()).hexdigest()
+    return out
+
+
+@pytest.fixture(scope="module")
+def computed(tmp_path_factory):
+    """One uninterrupted computation of the small units, with one worker."""
+    cache = tmp_path_factory.mktemp("reference") / "cache"
+    r = replicate(*SMALL, "--only-compute", "--jobs", "1", "--cache", str(cache))
+    assert r.returncode == 0, r.stderr
+    return cache
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--profile", "huge"], "unknown profile 'huge'"),
+        (["--figures", "7,12"], "unknown figure 12"),
+        (["--figures", ""], "unknown figure"),
+        (["--jobs", "0"], "must be a positive integer"),
+        (["--jobs", "-3"], "must be a positive integer"),
+        (["--jobs", "two"], "must be a positive integer"),
+        (["--seed", "-1"], "non-negative"),
+        (["--scheduler", "tcp://127.0.0.1:9", "--scheduler-timeout", "0.5"], "cannot reach"),
+        (["--scheduler", "nowhere", "--scheduler-timeout", "0.5"], "bad scheduler address"),
+        (["--jobs", "2", "--scheduler", "tcp://127.0.0.1:9"], "exclude each other"),
+        (["--profile", "smoke", "--out", "paper_figures"], "another --out"),
+        (["--only-draw", "--only-compute"], "not allowed with"),
+        (["--bogus"], "unrecognized arguments"),
+        (["--units", "nothing/*"], "no unit of the plan matches"),
+        (["--scheduler-timeout", "0"], "must be positive"),
+    ],
+)
+def test_bad_input_is_one_line_on_stderr_and_a_failure_that_touches_nothing(
+    computed, args, message
+):
+    before = tree_digest(computed)
+    r = replicate(*args, "--cache", str(computed))
+    assert r.returncode != 0
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1, r.stderr
+    assert message in lines[0] and "Traceback" not in r.stderr
+    assert tree_digest(computed) == before
+
+
+def test_an_unwritable_output_folder_is_one_line(computed, tmp_path):
+    blocker = tmp_path / "a-file"
+    blocker.write_text("not a folder")
+    before = tree_digest(computed)
+    r = replicate(*SMALL, "--cache", str(computed), "--out", str(blocker / "figures"))
+    assert r.returncode != 0
+    assert len(r.stderr.strip().splitlines()) == 1 and "cannot write the output" in r.stderr
+    assert tree_digest(computed) == before
+
+
+def test_only_draw_without_results_says_what_to_do(tmp_path):
+    r = replicate(
+        *SMALL, "--only-draw", "--cache", str(tmp_path / "empty"), "--out", str(tmp_path / "o")
+    )
+    assert r.returncode != 0 and "run without --only-draw" in r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1
+
+
+def test_the_list_shows_every_unit_with_its_state(computed):
+    r = replicate(*SMALL, "--list", "--cache", str(computed))
+    assert r.returncode == 0
+    lines = r.stdout.strip().splitlines()
+    assert len(lines) == 20 and all(line.startswith("done") for line in lines)
+
+
+def test_a_killed_run_continues_where_it_stopped_and_ends_with_the_same_bytes(computed, tmp_path):
+    cache = tmp_path / "cache"
+    env = {**os.environ, "PYTHONHASHSEED": "0"}
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "pisrl.replicate",
+            *SMALL,
+            "--only-compute",
+            "--jobs",
+            "1",
+            "--cache",
+            str(cache),
+        ],
+        cwd=ROOT,
+        env=env,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        start_new_session=True,
+    )
+    deadline = time.monotonic() + 60
+    done = 0
+    while time.monotonic() < deadline and proc.poll() is None:
+        done = len(list(cache.glob("baseline/*/unit.json")))
+        if done >= 2:
+            break
+        time.sleep(0.005)
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait()
+    done = len(list(cache.glob("baseline/*/unit.json")))
+    assert 2 <= done < 20, f"the kill came at {done} of 20 units"
+    r = replicate(*SMALL, "--only-compute", "--jobs", "2", "--cache", str(cache))
+    assert r.returncode == 0, r.stderr
+    assert f"{20 - done} unit(s) computed, {done} already saved" in r.stdout
+    assert tree_digest(cache) == tree_digest(computed)
+
+
+def test_one_two_workers_and_dask_give_identical_result_files(computed, tmp_path):
+    distributed = pytest.importorskip("distributed", reason="dask[distributed] is not installed")
+    two = tmp_path / "two"
+    r = replicate(*SMALL, "--only-compute", "--jobs", "2", "--cache", str(two))
+    assert r.returncode == 0, r.stderr
+    assert tree_digest(two) == tree_digest(computed)
+    dask = tmp_path / "dask"
+    with distributed.LocalCluster(
+        n_workers=1,
+        threads_per_worker=1,
+        processes=False,
+        protocol="tcp",
+        host="127.0.0.1",
+        dashboard_address=None,
+    ) as cluster:
+        r = replicate(
+            *SMALL, "--only-compute", "--scheduler", cluster.scheduler_address, "--cache", str(dask)
+        )
+    assert r.returncode == 0, r.stderr
+    assert "Dask scheduler" in r.stdout
+    assert tree_digest(dask) == tree_digest(computed)
+    assert len(tree_digest(computed)) == 20 * 3  # evaluation.npz, result.json, unit.json
+
+
+def test_draw_and_table_from_saved_results_without_computing(computed, tmp_path):
+    pytest.importorskip("matplotlib", reason="the figures extra (matplotlib) is not installed")
+    out = tmp_path / "figures"
+    t0 = time.monotonic()
+    r = replicate(*SMALL, "--only-draw", "--cache", str(computed), "--out", str(out))
+    assert r.returncode == 0, r.stderr
+    assert time.monotonic() - t0 < 30
+    names = ["png", "csv", "npz", "manifest.json"]
+    for name in [f"beyond_mdps.{n}" for n in names] + [
+        "REPLICATION.md",
+        "replication.csv",
+        "replication-samples.npz",
+    ]:
+        assert (out / name).is_file(), name
+    assert "compute:" not in r.stdout
+
+
+@pytest.mark.slow
+def test_the_smoke_profile_runs_end_to_end(tmp_path):
+    out = tmp_path / "figures"
+    r = replicate(
+        "--profile", "smoke", "--cache", str(tmp_path / "cache"), "--out", str(out), timeout=600
+    )
+    assert r.returncode == 0, r.stderr
+    assert (out / "REPLICATION.md").is_file() and (out / "replication.csv").is_file()

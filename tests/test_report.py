@@ -1,0 +1,228 @@
+"""The verdict table: its rules, and that every number in it follows from the saved data."""
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from pisrl import report, stats, storage
+from pisrl.pipeline import Plan, Unit
+
+ROOT = Path(__file__).resolve().parent.parent
+COMMITTED = ROOT / "paper_figures"
+
+
+def summary(mean, lo=None, hi=None, n=10):
+    lo = mean if lo is None else lo
+    hi = mean if hi is None else hi
+    return stats.Summary(n, mean, mean, 0.0, lo, hi)
+
+
+# -- the rules ------------------------------------------------------------------------------
+def test_a_value_inside_our_interval_or_within_5_percent_is_reproduced():
+    assert report.verdict_value(-100.0, summary(-90.0, -101.0, -80.0))[0] == "reproduced"
+    assert report.verdict_value(-100.0, summary(-95.5))[0] == "reproduced"
+    assert report.verdict_value(-100.0, summary(-94.0))[0] == "partly"
+    assert report.verdict_value(-100.0, summary(-80.5))[0] == "partly"
+    assert report.verdict_value(-100.0, summary(-79.0))[0] == "not"
+    assert report.verdict_value(9.1, summary(11.0), points=True)[0] == "reproduced"
+    assert report.verdict_value(9.1, summary(18.0), points=True)[0] == "partly"
+    assert report.verdict_value(9.1, summary(30.0), points=True)[0] == "not"
+
+
+def test_crash_counts_are_judged_by_order_of_magnitude():
+    assert report.verdict_count(161, summary(100.0, 50.0, 170.0))[0] == "reproduced"
+    assert report.verdict_count(161, summary(300.0))[0] == "reproduced"
+    assert report.verdict_count(161, summary(30.0))[0] == "partly"
+    assert report.verdict_count(161, summary(5.0))[0] == "not"
+    assert report.verdict_count(4, summary(6.0))[0] == "reproduced"
+    assert report.verdict_count(4, summary(0.0))[0] == "partly"
+    assert report.verdict_count(4, summary(200.0))[0] == "not"
+
+
+def test_never_crashes_is_reproduced_only_by_zero_crashes():
+    assert report.verdict_count(0, summary(0.0))[0] == "reproduced"
+    assert report.verdict_count(0, summary(0.02, 0.0, 0.05, n=100))[0] == "partly"
+    assert report.verdict_count(0, summary(0.5, 0.4, 0.6, n=100))[0] == "not"
+
+
+def test_the_final_return_is_the_mean_of_the_last_tenth_at_most_100_episodes():
+    assert report.final_return({"returns": np.arange(10.0)}) == 9.0
+    assert report.final_return({"returns": np.arange(2000.0)}) == np.arange(1900.0, 2000.0).mean()
+
+
+def test_crash_positions_are_fractions_of_the_steps_flown():
+    curve = {"steps": np.array([10, 10, 80]), "crashed": np.array([True, False, False])}
+    np.testing.assert_allclose(report.crash_positions(curve), [0.1])
+
+
+# -- a synthetic plan: every row computed from known numbers ---------------------------------
+def fake_unit(plan: Plan, name: str, files: dict) -> None:
+    folder = plan.folder(name)
+    folder.mkdir(parents=True)
+    for fname, content in files.items():
+        if content and all(isinstance(v, np.ndarray) for v in content.values()):
+            storage.atomic_write_npz(folder / fname, content)
+        else:
+            storage.atomic_write_json(folder / fname, content)
+    storage.atomic_write_json(folder / "unit.json", {"key": plan.keys[name]})
+
+
+def curve(n, crash_at=(), ret=-1000.0, steps=6000):
+    crashed = np.zeros(n, dtype=bool)
+    crashed[list(crash_at)] = True
+    return {
+        "returns": np.full(n, ret) + np.arange(n),
+        "crashed": crashed,
+        "steps": np.where(crashed, 100, steps).astype(np.int64),
+    }
+
+
+@pytest.fixture
+def synthetic(tmp_path):
+    names = (
+        ["baseline/2009-1", "baseline/2008-0"]
+        + [f"step1/seed-{r}" for r in range(3)]
+        + [f"step2/{v}/seed-{r}" for v in ("literal", "variant") for r in range(3)]
+        + [f"evolution/{s}/seed-{r}" for s in ("random", "teacher") for r in range(3)]
+    )
+    plan = Plan([Unit(n.split("/")[0], n, "x:y", {}, i) for i, n in enumerate(names)], tmp_path)
+    rng = np.random.default_rng(0)
+    for mdp in ("2009-1", "2008-0"):
+        ev = {"returns": rng.normal(-78000, 600, 100), "crashed": np.zeros(100, bool)}
+        fake_unit(plan, f"baseline/{mdp}", {"evaluation.npz": ev})
+    for r in range(3):
+        states = rng.normal(0, 2, (500, 12))
+        dist = np.hypot(states[:, 3], states[:, 4])
+        actions = rng.normal(0, 0.1, (500, 4))
+        ev = {
+            "case_base_returns": rng.normal(-85000, 600, 100),
+            "case_base_crashed": np.zeros(100, bool),
+            "teacher_returns": rng.normal(-78000, 600, 100),
+            "pure_crashed": np.ones(100, bool),
+        }
+        fake_unit(
+            plan,
+            f"step1/seed-{r}",
+            {
+                "evaluation.npz": ev,
+                "case_base.npz": {"actions": actions},
+                "case_rewards.npz": {
+                    "states": states,
+                    "reward_sum": -dist * 10,
+                    "count": np.full(500, 10),
+                },
+            },
+        )
+        for v in ("literal", "variant"):
+            before = rng.normal(0, 0.1, (500, 4))
+            after = np.concatenate([before, before[:300] - 0.05])
+            fake_unit(
+                plan,
+                f"step2/{v}/seed-{r}",
+                {
+                    "curve.npz": curve(1000, crash_at=(600, 700, 800, 900), ret=-30000),
+                    "initial_case_base.npz": {"actions": before},
+                    "case_base.npz": {"actions": after},
+                    "result.json": {},
+                },
+            )
+        for s, crashes in (("random", range(0, 161 * 3, 3)), ("teacher", range(20))):
+            fake_unit(
+                plan,
+                f"evolution/{s}/seed-{r}",
+                {"curve.npz": curve(2000, crash_at=crashes, ret=-31000), "result.json": {}},
+            )
+    index = plan.write_index("synthetic", 1)
+    out = tmp_path / "out"
+    rows = report.write_report(index, out, {"profile": {"name": "synthetic"}})
+    return {r.id: r for r in rows}, out
+
+
+def test_the_rows_say_what_the_synthetic_results_show(synthetic):
+    rows, _ = synthetic
+    assert rows["fig7.baseline.mean"].verdict == "reproduced"
+    assert rows["fig7.case_base.mean"].verdict == "reproduced"
+    assert rows["fig7.case_base.gap"].verdict == "reproduced"
+    assert rows["fig7.case_base.crashes"].verdict == "reproduced"
+    assert rows["fig8.reward_near_origin"].verdict == "reproduced"
+    assert rows["fig8.reward_near_origin"].summary.mean == pytest.approx(-1.0)
+    assert all(rows[f"fig9.gaussian.{a}"].verdict == "reproduced" for a in report.ACTION_NAMES)
+    assert rows["fig10.step2.literal.crashes"].summary.mean == 4
+    assert rows["fig10.step2.literal.crashes"].verdict == "reproduced"
+    assert rows["fig10.evolution.random.crashes"].summary.mean == 161
+    assert rows["fig10.evolution.random.crashes"].verdict == "reproduced"
+    assert rows["fig10.evolution.teacher.crashes"].verdict == "partly"
+    assert rows["fig10.compare.literal.random.final_return"].verdict == "reproduced"
+    assert rows["fig10.compare.literal.random.crash_timing"].verdict == "reproduced"
+    assert rows["fig11.literal.shift_left"].verdict == "reproduced"
+    assert rows["fig11.literal.more_cases"].summary.mean == 300
+    assert rows["fig11.literal.more_cases"].verdict == "reproduced"
+    assert rows["beyond.step1.pure_crashed"].summary.mean == 100
+    assert {r.verdict for r in rows.values()} <= set(report.VERDICTS)
+
+
+def test_missing_results_give_no_results_rows(tmp_path):
+    plan = Plan([Unit("baseline", "baseline/2009-1", "x:y", {}, 0)], tmp_path)
+    index = plan.write_index("empty", 1)
+    rows = {r.id: r for r in report.write_report(index, tmp_path / "out")}
+    assert rows["fig7.baseline.mean"].verdict == "no results"
+    assert rows["fig10.step2.crashes"].verdict == "no results"
+    assert "issue 4" in rows["fig10.step2.crashes"].reason
+    assert (tmp_path / "out" / "REPLICATION.md").is_file()
+
+
+def check_table_against_samples(out: Path) -> list[dict]:
+    """Every number of replication.csv recomputed from replication-samples.npz."""
+    table = report.read_csv(out / "replication.csv")
+    samples = storage.load_npz(out / "replication-samples.npz")
+    md = (out / "REPLICATION.md").read_text(encoding="utf-8")
+    for row in table:
+        assert row["verdict"] in report.VERDICTS
+        if row["figure"] != "beyond":
+            assert f"**{row['verdict']}**" in md
+        if row["mean"] == "":
+            assert row["id"] not in samples
+            continue
+        x = samples[row["id"]]
+        assert int(row["n"]) == len(x)
+        if len(x) == 1 and not math.isfinite(stats.standard_error(x)):
+            assert float(row["mean"]) == x[0]
+            continue
+        s = stats.summarize(x, report.row_rng(row["id"]))
+        for field in ("mean", "iqm", "ci_low", "ci_high"):
+            assert float(row[field]) == getattr(s, field), (row["id"], field)
+    return table
+
+
+def test_the_table_follows_from_its_samples(synthetic):
+    _, out = synthetic
+    table = check_table_against_samples(out)
+    assert len(table) > 30
+
+
+def test_the_same_results_give_the_same_table_bytes(synthetic, tmp_path):
+    rows, out = synthetic
+    first = (out / "replication.csv").read_bytes(), (out / "replication-samples.npz").read_bytes()
+    index = next((out.parent / "runs").glob("*.json"))
+    report.write_report(index, tmp_path / "again", {"profile": {"name": "synthetic"}})
+    again = tmp_path / "again"
+    assert (again / "replication.csv").read_bytes() == first[0]
+    assert (again / "replication-samples.npz").read_bytes() == first[1]
+
+
+@pytest.mark.skipif(
+    not (COMMITTED / "replication.csv").is_file(), reason="paper_figures/ has no table yet"
+)
+def test_the_committed_table_agrees_with_the_committed_data():
+    table = check_table_against_samples(COMMITTED)
+    samples = storage.load_npz(COMMITTED / "replication-samples.npz")
+    data = COMMITTED / "beyond_mdps.npz"
+    if data.is_file():
+        z = storage.load_npz(data)
+        for mdp, returns in zip(z["mdp"], z["returns"], strict=True):
+            np.testing.assert_array_equal(samples[f"beyond.baseline.{mdp}"], returns)
+            if mdp == "2009-1":
+                np.testing.assert_array_equal(samples["fig7.baseline.mean"], returns)
+    assert any(r["id"] == "fig7.baseline.mean" for r in table)
