@@ -1,4 +1,8 @@
-"""pisrl: a reference replication of PI-SRL on the RL-Competition helicopter hovering task."""
+"""pisrl: a reference replication of PI-SRL on the RL-Competition helicopter hovering task.
+
+Importing the package registers the Gymnasium environment ``pisrl/HelicopterHover-v0``
+(:class:`pisrl.env.HelicopterHoverEnv`).
+"""
 
 from importlib.metadata import PackageNotFoundError, version
 
@@ -6,3 +10,9 @@ try:
     __version__ = version("pisrl")
 except PackageNotFoundError:  # running from a source tree that is not installed
     __version__ = "0.1.0"
+
+from pisrl.env import ENV_ID, register
+
+register()
+
+__all__ = ["ENV_ID", "__version__"]

@@ -20,12 +20,24 @@ The number of control steps taken, ``t``, is kept beside the vector.
 
 Wind is given to the kernels as eight coefficients ``(A_N, Ω_N, φ_N, C_N, A_E, Ω_E, φ_E, C_E)``
 with ``wind(τ) = A·sin(Ω·τ + φ) + C`` per axis; :func:`as_wind` builds them from a 2008 pair, a
-2009 8-vector or a competition MDP name (:mod:`pisrl.mdps`).
+2009 8-vector or a competition MDP name (:mod:`pisrl.mdps`). The wind of an MDP is the same in
+every episode, so the episode kernels read it from :func:`wind_table` (its sub-step values,
+computed once per MDP and kept by :func:`cached_wind_table`); :func:`control_step` computes it in
+place. Both give the same numbers, bit for bit.
+
+Compiled kernels for other modules' own loops (numba ``njit``; stable signatures):
+
+* :func:`control_step` ``(state, t, action, xi, wind, full_altitude) -> crashed`` (§3);
+* :func:`control_step_table` ``(state, t, action, xi, table, full_altitude) -> crashed``;
+* :func:`observe` ``(state, out)`` and :func:`step_reward` ``(state, t_after, crashed)`` (§4);
+* :func:`wind_at` ``(wind, tau) -> (north, east)``, :func:`substep_time` ``(t, j) -> tau``.
 """
 
 from __future__ import annotations
 
 import math
+import threading
+from collections import OrderedDict
 from collections.abc import Callable
 from typing import NamedTuple
 
@@ -102,8 +114,15 @@ def _qmul(ax, ay, az, aw, bx, by, bz, bw):
 
 @numba.njit(cache=True, inline="always")
 def _rotate(vx, vy, vz, qx, qy, qz, qw):
-    """q ⊗ (v, 0) ⊗ q*: a body vector expressed in the world frame (R v)."""
-    tx, ty, tz, tw = _qmul(qx, qy, qz, qw, vx, vy, vz, 0.0)
+    """q ⊗ (v, 0) ⊗ q*: a body vector expressed in the world frame (R v).
+
+    The first product is :func:`_qmul` with the pure vector (v, 0), its zero terms dropped: they
+    are ±0, so the numbers are those of the full product (up to the sign of an exact zero).
+    """
+    tx = qw * vx + qy * vz - qz * vy
+    ty = qw * vy - qx * vz + qz * vx
+    tz = qw * vz + qx * vy - qy * vx
+    tw = -qx * vx - qy * vy - qz * vz
     rx, ry, rz, _ = _qmul(tx, ty, tz, tw, -qx, -qy, -qz, qw)
     return rx, ry, rz
 
@@ -114,12 +133,59 @@ def _to_body(vx, vy, vz, qx, qy, qz, qw):
     return _rotate(vx, vy, vz, -qx, -qy, -qz, qw)
 
 
+@numba.njit(cache=True, inline="always")
+def _to_body_horizontal(vx, vy, qx, qy, qz, qw):
+    """The body x and y components of Rᵀ (v_x, v_y, 0), as :func:`_to_body` computes them."""
+    cx, cy, cz = -qx, -qy, -qz  # q*
+    tx = qw * vx - cz * vy
+    ty = qw * vy + cz * vx
+    tz = cx * vy - cy * vx
+    tw = -cx * vx - cy * vy
+    rx, ry, _, _ = _qmul(tx, ty, tz, tw, -cx, -cy, -cz, qw)
+    return rx, ry
+
+
 # ---------------------------------------------------------------------------------------------
 # §3 One control step
 # ---------------------------------------------------------------------------------------------
 @numba.njit(cache=True, inline="always")
 def _clip(x, bound):
     return min(max(x, -bound), bound)
+
+
+@numba.njit(cache=True, inline="always")
+def substep_time(t, j):
+    """Time of sub-step ``j`` of control step ``t``, truncated down to the 0.01 s tick (§3.3.1)."""
+    return math.floor((t * CONTROL_DT + j * DT) * 100.0) / 100.0
+
+
+@numba.njit(cache=True, inline="always")
+def wind_at(wind, tau):
+    """World wind (north, east) in m/s at time ``tau`` (s): A·sin(Ω·τ + φ) + C per axis (§5)."""
+    return (
+        wind[0] * math.sin(wind[1] * tau + wind[2]) + wind[3],
+        wind[4] * math.sin(wind[5] * tau + wind[6]) + wind[7],
+    )
+
+
+@numba.njit(cache=True)
+def wind_table(wind, steps):
+    """The wind at every sub-step of ``steps`` control steps, ``(steps·10, 2)`` (north, east).
+
+    Row ``10·t + j`` is :func:`wind_at` at sub-step ``j`` of control step ``t``: the very numbers
+    :func:`control_step` computes, evaluated once per MDP instead of once per episode.
+    """
+    table = np.empty((steps * SUBSTEPS, 2))
+    for t in range(steps):
+        for j in range(SUBSTEPS):
+            wind_n, wind_e = wind_at(wind, substep_time(t, j))
+            table[t * SUBSTEPS + j, 0] = wind_n
+            table[t * SUBSTEPS + j, 1] = wind_e
+    return table
+
+
+_NO_TABLE = np.zeros((0, 2))
+_NO_WIND = np.zeros(8)
 
 
 @numba.njit(cache=True)
@@ -130,6 +196,24 @@ def control_step(state, t, action, xi, wind, full_altitude):
     (clipped here to [−1, 1]), ``xi`` six standard normals for the gusts, ``wind`` the eight
     coefficients of :func:`as_wind`, ``full_altitude`` adds |p_D| > 20 to the crash test.
     """
+    return _advance(state, t, action, xi, wind, _NO_TABLE, full_altitude)
+
+
+@numba.njit(cache=True)
+def control_step_table(state, t, action, xi, table, full_altitude):
+    """:func:`control_step` with the wind read from ``table = wind_table(wind, n)``, t < n.
+
+    Bitwise the same numbers as :func:`control_step`, without its twenty sine evaluations.
+    """
+    return _advance(state, t, action, xi, _NO_WIND, table, full_altitude)
+
+
+@numba.njit(cache=True)
+def _advance(state, t, action, xi, wind, table, full_altitude):
+    """§3 for :func:`control_step` (``table`` empty) and :func:`control_step_table`."""
+    tabled = table.shape[0] > 0
+    if tabled and (t + 1) * SUBSTEPS > table.shape[0]:
+        raise ValueError("the wind table is shorter than the episode")
     # 1. gusts, once per control step
     state[13] = GUST_MEMORY * state[13] + _GUST_GAIN * _G0 * xi[0]
     state[14] = GUST_MEMORY * state[14] + _GUST_GAIN * _G1 * xi[1]
@@ -152,16 +236,18 @@ def control_step(state, t, action, xi, wind, full_altitude):
     # 3. ten sub-steps, each from the values at the start of the sub-step
     for j in range(SUBSTEPS):
         # 3.1 wind at τ = t·0.1 + j·0.01, truncated down to the 0.01 s tick
-        tau = math.floor((t * CONTROL_DT + j * DT) * 100.0) / 100.0
-        wind_n = wind[0] * math.sin(wind[1] * tau + wind[2]) + wind[3]
-        wind_e = wind[4] * math.sin(wind[5] * tau + wind[6]) + wind[7]
+        if tabled:
+            wind_n = table[t * SUBSTEPS + j, 0]
+            wind_e = table[t * SUBSTEPS + j, 1]
+        else:
+            wind_n, wind_e = wind_at(wind, substep_time(t, j))
         # 3.2 position
         npx = px + DT * vx
         npy = py + DT * vy
         npz = pz + DT * vz
         # 3.3 body velocity and body wind
         bx, by, bz = _to_body(vx, vy, vz, qx, qy, qz, qw)
-        wbx, wby, _ = _to_body(wind_n, wind_e, 0.0, qx, qy, qz, qw)
+        wbx, wby = _to_body_horizontal(wind_n, wind_e, qx, qy, qz, qw)
         # 3.4 body specific force
         fx = -_LDX * (bx + wbx) + n1
         fy = -_LDY * (by + wby) + TAIL_ROTOR_THRUST + n2
@@ -254,20 +340,19 @@ def step_reward(state, t_after, crashed):
 # Episodes
 # ---------------------------------------------------------------------------------------------
 @numba.njit(cache=True)
-def _linear_episode(W, b, wind, normals, noisy, steps, full_altitude, obs, actions, rewards):
+def _linear_episode(W, b, table, normals, noisy, steps, full_altitude, obs, actions, rewards):
     """A closed-loop episode of the linear controller a = W·o + b; returns (n, crashed)."""
     state = np.zeros(STATE_SIZE)
     state[12] = 1.0
-    xi = np.zeros(6)
+    no_gust = np.zeros(6)
     raw = np.zeros(ACTION_SIZE)
     observe(state, obs[0])
     for t in range(steps):
         linear_action(W, b, obs[t], raw)
         for i in range(ACTION_SIZE):
             actions[t, i] = _clip(raw[i], MAX_ACTION)
-        if noisy:
-            xi[:] = normals[t]
-        crashed = control_step(state, t, raw, xi, wind, full_altitude)
+        xi = normals[t] if noisy else no_gust
+        crashed = control_step_table(state, t, raw, xi, table, full_altitude)
         observe(state, obs[t + 1])
         rewards[t] = step_reward(state, t + 1, crashed)
         if crashed:
@@ -276,17 +361,17 @@ def _linear_episode(W, b, wind, normals, noisy, steps, full_altitude, obs, actio
 
 
 @numba.njit(cache=True)
-def _open_loop_episode(plan, wind, normals, noisy, steps, full_altitude, obs, actions, rewards):
+def _open_loop_episode(plan, table, normals, noisy, steps, full_altitude, obs, actions, rewards):
+    """An episode of the action sequence ``plan`` (steps, 4); returns (n, crashed)."""
     state = np.zeros(STATE_SIZE)
     state[12] = 1.0
-    xi = np.zeros(6)
+    no_gust = np.zeros(6)
     observe(state, obs[0])
     for t in range(steps):
         for i in range(ACTION_SIZE):
             actions[t, i] = _clip(plan[t, i], MAX_ACTION)
-        if noisy:
-            xi[:] = normals[t]
-        crashed = control_step(state, t, plan[t], xi, wind, full_altitude)
+        xi = normals[t] if noisy else no_gust
+        crashed = control_step_table(state, t, plan[t], xi, table, full_altitude)
         observe(state, obs[t + 1])
         rewards[t] = step_reward(state, t + 1, crashed)
         if crashed:
@@ -295,13 +380,15 @@ def _open_loop_episode(plan, wind, normals, noisy, steps, full_altitude, obs, ac
 
 
 @numba.njit(cache=True, parallel=True)
-def _linear_batch(W, b, wind, normals, noisy, steps, full_altitude, returns, lengths, crashed):
-    """Returns of many episodes of linear controllers (one W, b per episode), in parallel."""
-    n_episodes = returns.shape[0]
-    for e in numba.prange(n_episodes):
+def _linear_batch(W, b, table, normals, noisy, steps, full_altitude, returns, lengths, crashed):
+    """Returns of many episodes of linear controllers (one W, b per episode), in parallel.
+
+    Each return is the sum of the rewards in step order, as :attr:`Rollout.total_reward`.
+    """
+    for e in numba.prange(returns.shape[0]):
         state = np.zeros(STATE_SIZE)
         state[12] = 1.0
-        xi = np.zeros(6)
+        no_gust = np.zeros(6)
         raw = np.zeros(ACTION_SIZE)
         obs = np.zeros(OBS_SIZE)
         observe(state, obs)
@@ -310,9 +397,8 @@ def _linear_batch(W, b, wind, normals, noisy, steps, full_altitude, returns, len
         hit = False
         for t in range(steps):
             linear_action(W[e], b[e], obs, raw)
-            if noisy:
-                xi[:] = normals[e, t]
-            c = control_step(state, t, raw, xi, wind, full_altitude)
+            xi = normals[e, t] if noisy else no_gust
+            c = control_step_table(state, t, raw, xi, table, full_altitude)
             observe(state, obs)
             total += step_reward(state, t + 1, c)
             if c:
@@ -335,10 +421,38 @@ class Rollout(NamedTuple):
 
     @property
     def total_reward(self) -> float:
-        return float(self.rewards.sum())
+        """The return: the rewards summed in step order (as :func:`evaluate_linear` sums them)."""
+        return float(np.cumsum(self.rewards)[-1]) if len(self.rewards) else 0.0
 
 
 Policy = str | np.ndarray | Callable[[np.ndarray], np.ndarray]
+
+# Wind tables of recently used MDPs, keyed by the coefficients' bytes (each ≤ 0.96 MB).
+_TABLES: OrderedDict[bytes, np.ndarray] = OrderedDict()
+_TABLES_KEPT = 16
+_TABLES_LOCK = threading.Lock()
+
+
+def cached_wind_table(coefficients: np.ndarray, steps: int = EPISODE_STEPS) -> np.ndarray:
+    """:func:`wind_table` of ``coefficients`` (8,) for ``steps`` control steps, read-only, reused.
+
+    The wind of an MDP is the same in every episode; a batch, or a series of episodes on one MDP,
+    evaluates its sines once.
+    """
+    coefficients = np.array(coefficients, dtype=np.float64)
+    key = coefficients.tobytes()
+    with _TABLES_LOCK:
+        table = _TABLES.get(key)
+        if table is not None and len(table) >= steps * SUBSTEPS:
+            _TABLES.move_to_end(key)
+            return table[: steps * SUBSTEPS]
+    table = wind_table(coefficients, max(steps, 1))
+    table.setflags(write=False)
+    with _TABLES_LOCK:
+        _TABLES[key] = table
+        while len(_TABLES) > _TABLES_KEPT:
+            _TABLES.popitem(last=False)
+    return table[: steps * SUBSTEPS]
 
 
 def _check_steps(steps) -> int:
@@ -350,30 +464,44 @@ def _check_steps(steps) -> int:
 
 
 def check_normals(normals, steps: int, name: str = "normals") -> tuple[np.ndarray, bool]:
-    """Validate a ``(steps, 6)`` array of gust normals (``None`` means noise-free)."""
+    """Validate gust normals: ``None`` (noise-free) or an ``(n, 6)`` array with n ≥ ``steps``.
+
+    Returns the first ``steps`` rows (C-contiguous float64) and whether the episode is noisy.
+    """
     if normals is None:
         return np.zeros((1, 6)), False
     arr = np.asarray(normals, dtype=np.float64)
     if arr.ndim != 2 or arr.shape[1] != 6 or arr.shape[0] < steps:
         raise ValueError(
-            f"{name} must be None or an array of shape ({steps}, 6) (one row of six standard "
-            f"normals per control step), got shape {arr.shape}"
+            f"{name} must be None (noise-free) or an array of shape ({steps}, 6): one row of six "
+            f"standard normals (u, v, w, p, q, r) per control step, at least {steps} rows; "
+            f"got shape {arr.shape}"
         )
-    if not np.all(np.isfinite(arr[:steps])):
-        raise ValueError(f"{name} must be finite")
-    return np.ascontiguousarray(arr[:steps]), True
+    arr = arr[:steps]
+    if not np.isfinite(arr).all():
+        raise ValueError(f"{name} must be finite (no NaN or inf)")
+    return np.ascontiguousarray(arr), True
 
 
 def check_action(action, name: str = "action") -> np.ndarray:
     """A finite 4-vector (aileron, elevator, rudder, collective); values are clipped later."""
-    arr = np.asarray(action, dtype=np.float64)
+    try:
+        arr = np.asarray(action, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ValueError(
+            f"{name} must be four real numbers (aileron, elevator, rudder, collective; each "
+            f"clipped to [-1, 1]), got {action!r}"
+        ) from None
     if arr.shape != (ACTION_SIZE,):
         raise ValueError(
-            f"{name} must have shape (4,) (aileron, elevator, rudder, collective), "
-            f"got shape {arr.shape}"
+            f"{name} must have shape (4,) (aileron, elevator, rudder, collective; each clipped "
+            f"to [-1, 1]), got shape {arr.shape}"
         )
-    if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name} must be finite (NaN and inf are not actions), got {arr}")
+    if not np.isfinite(arr).all():
+        raise ValueError(
+            f"{name} must be finite: four real numbers, each clipped to [-1, 1]; "
+            f"NaN and inf are not actions, got {arr}"
+        )
     return arr
 
 
@@ -405,39 +533,52 @@ def rollout(
     steps = _check_steps(steps)
     coeffs = as_wind(wind)
     xi_all, noisy = check_normals(normals, steps)
-    obs = np.zeros((steps + 1, OBS_SIZE))
-    actions = np.zeros((steps, ACTION_SIZE))
-    rewards = np.zeros(steps)
+    full_altitude = bool(full_altitude)
     if isinstance(policy, str):
         if policy != "baseline":
-            raise ValueError(f"policy must be 'baseline', a (steps, 4) array or a callable, got {policy!r}")
-        n, crashed = _linear_episode(
-            TEACHER_W, TEACHER_B, coeffs, xi_all, noisy, steps, full_altitude, obs, actions, rewards
-        )
+            raise ValueError(
+                f"policy must be 'baseline', an open-loop (steps, 4) action array or a callable "
+                f"obs -> action, got {policy!r}"
+            )
+        kind = "baseline"
     elif callable(policy):
-        n, crashed = _callable_episode(policy, coeffs, xi_all, noisy, steps, full_altitude, obs, actions, rewards)
+        kind = "callable"
     else:
         plan = np.asarray(policy, dtype=np.float64)
         if plan.ndim != 2 or plan.shape[1] != ACTION_SIZE or plan.shape[0] < steps:
-            raise ValueError(f"an open-loop policy must have shape ({steps}, 4), got {plan.shape}")
-        if not np.all(np.isfinite(plan[:steps])):
-            raise ValueError("an open-loop policy must be finite (no NaN or inf actions)")
-        n, crashed = _open_loop_episode(
-            np.ascontiguousarray(plan[:steps]), coeffs, xi_all, noisy, steps, full_altitude, obs, actions, rewards
-        )
+            raise ValueError(
+                f"policy, as an open-loop plan, must have shape ({steps}, 4): one action "
+                f"(aileron, elevator, rudder, collective) per control step; got shape {plan.shape}"
+            )
+        plan = np.ascontiguousarray(plan[:steps])
+        if not np.isfinite(plan).all():
+            raise ValueError("policy, as an open-loop plan, must be finite (no NaN or inf actions)")
+        kind = "plan"
+    table = cached_wind_table(coeffs, steps)
+    obs = np.empty((steps + 1, OBS_SIZE))
+    actions = np.empty((steps, ACTION_SIZE))
+    rewards = np.empty(steps)
+    if kind == "baseline":
+        args = (TEACHER_W, TEACHER_B, table, xi_all, noisy, steps, full_altitude)
+        n, crashed = _linear_episode(*args, obs, actions, rewards)
+    elif kind == "plan":
+        args = (plan, table, xi_all, noisy, steps, full_altitude)
+        n, crashed = _open_loop_episode(*args, obs, actions, rewards)
+    else:
+        args = (policy, table, xi_all, noisy, steps, full_altitude)
+        n, crashed = _callable_episode(*args, obs, actions, rewards)
     return Rollout(obs[: n + 1], actions[:n], rewards[:n], int(n), bool(crashed))
 
 
-def _callable_episode(policy, wind, normals, noisy, steps, full_altitude, obs, actions, rewards):
+def _callable_episode(policy, table, normals, noisy, steps, full_altitude, obs, actions, rewards):
     state = new_state()
-    xi = np.zeros(6)
+    no_gust = np.zeros(6)
     observe(state, obs[0])
     for t in range(steps):
         a = check_action(policy(obs[t].copy()), "policy(obs)")
-        actions[t] = np.clip(a, -MAX_ACTION, MAX_ACTION)
-        if noisy:
-            xi = normals[t]
-        crashed = control_step(state, t, a, xi, wind, full_altitude)
+        np.clip(a, -MAX_ACTION, MAX_ACTION, out=actions[t])
+        xi = normals[t] if noisy else no_gust
+        crashed = control_step_table(state, t, a, xi, table, full_altitude)
         observe(state, obs[t + 1])
         rewards[t] = step_reward(state, t + 1, crashed)
         if crashed:
@@ -453,11 +594,17 @@ def rollout_seeded(
     *,
     full_altitude: bool = False,
 ) -> Rollout:
-    """:func:`rollout` with the gust normals drawn from ``rng`` as ``rng.standard_normal((steps, 6))``."""
+    """:func:`rollout` with the gust normals ``rng.standard_normal((steps, 6))``.
+
+    This is the stream :class:`pisrl.env.HelicopterHoverEnv` draws (one ``standard_normal(6)``
+    per step), so ``rollout_seeded(p, w, np.random.default_rng(s))`` is the episode of
+    ``env.reset(seed=s)`` under the same policy.
+    """
     if not isinstance(rng, np.random.Generator):
         raise TypeError(f"rng must be a numpy.random.Generator, got {type(rng).__name__}")
     steps = _check_steps(steps)
-    return rollout(policy, wind, rng.standard_normal((steps, 6)), steps, full_altitude=full_altitude)
+    normals = rng.standard_normal((steps, 6))
+    return rollout(policy, wind, normals, steps, full_altitude=full_altitude)
 
 
 class BatchResult(NamedTuple):
@@ -482,7 +629,8 @@ def evaluate_linear(
 
     ``normals`` is ``None`` (noise-free) or an ``(E, steps, 6)`` array (episode e uses
     ``normals[e]``); ``weights`` is ``(4, 12)`` or ``(E, 4, 12)``, ``bias`` ``(4,)`` or ``(E, 4)``.
-    Episodes run in parallel threads; each episode's numbers do not depend on the batch.
+    Episodes run in parallel threads; each episode's numbers do not depend on the batch, and
+    each return equals :attr:`Rollout.total_reward` of the same episode through :func:`rollout`.
     """
     steps = _check_steps(steps)
     coeffs = as_wind(wind)
@@ -492,31 +640,47 @@ def evaluate_linear(
     if normals is not None:
         xi = np.asarray(normals, dtype=np.float64)
         if xi.ndim != 3 or xi.shape[1] < steps or xi.shape[2] != 6:
-            raise ValueError(f"normals must have shape (episodes, {steps}, 6), got {xi.shape}")
-        if not np.all(np.isfinite(xi)):
-            raise ValueError("normals must be finite")
+            raise ValueError(
+                f"normals must be None (noise-free) or an array of shape (episodes, {steps}, 6): "
+                f"one row of six standard normals per control step of each episode; "
+                f"got shape {xi.shape}"
+            )
+        xi = xi[:, :steps]
+        if not np.isfinite(xi).all():
+            raise ValueError("normals must be finite (no NaN or inf)")
         sizes.add(len(xi))
     if episodes is not None:
+        if isinstance(episodes, bool) or not isinstance(episodes, int | np.integer):
+            raise TypeError(f"episodes must be a positive integer, got {episodes!r}")
         sizes.add(int(episodes))
     if len(sizes) > 1:
-        raise ValueError(f"inconsistent numbers of episodes in weights, bias, normals, episodes: {sorted(sizes)}")
+        raise ValueError(
+            "inconsistent numbers of episodes in weights, bias, normals and episodes: "
+            f"{sorted(sizes)}"
+        )
     n = sizes.pop() if sizes else 1
     if n < 1:
         raise ValueError(f"episodes must be at least 1, got {n}")
-    W = np.broadcast_to(W, (n, ACTION_SIZE, OBS_SIZE)) if W.shape == (ACTION_SIZE, OBS_SIZE) else W
-    b = np.broadcast_to(b, (n, ACTION_SIZE)) if b.shape == (ACTION_SIZE,) else b
+    if W.shape == (ACTION_SIZE, OBS_SIZE):
+        W = np.broadcast_to(W, (n, ACTION_SIZE, OBS_SIZE))
+    if b.shape == (ACTION_SIZE,):
+        b = np.broadcast_to(b, (n, ACTION_SIZE))
     if W.shape != (n, ACTION_SIZE, OBS_SIZE) or b.shape != (n, ACTION_SIZE):
-        raise ValueError(f"weights must be (4, 12) or (E, 4, 12) and bias (4,) or (E, 4); got {W.shape}, {b.shape}")
-    if not (np.all(np.isfinite(W)) and np.all(np.isfinite(b))):
-        raise ValueError("weights and bias must be finite")
+        raise ValueError(
+            "weights must have shape (4, 12) or (episodes, 4, 12) and bias (4,) or (episodes, 4); "
+            f"got {W.shape} and {b.shape}"
+        )
+    if not (np.isfinite(W).all() and np.isfinite(b).all()):
+        raise ValueError("weights and bias must be finite (no NaN or inf)")
     W = np.ascontiguousarray(W)
     b = np.ascontiguousarray(b)
     if normals is None:
         xi, noisy = np.zeros((n, 1, 6)), False
     else:
-        xi, noisy = np.ascontiguousarray(xi[:, :steps]), True
+        xi, noisy = np.ascontiguousarray(xi), True
+    table = cached_wind_table(coeffs, steps)
     returns = np.zeros(n)
     lengths = np.zeros(n, dtype=np.int64)
     crashed = np.zeros(n, dtype=np.bool_)
-    _linear_batch(W, b, coeffs, xi, noisy, steps, full_altitude, returns, lengths, crashed)
+    _linear_batch(W, b, table, xi, noisy, steps, bool(full_altitude), returns, lengths, crashed)
     return BatchResult(returns, lengths, crashed)

@@ -112,7 +112,9 @@ def by_name(name: str) -> Wind:
     year, sep, index = name.partition("-")
     if sep and year.isdigit() and index.isdigit() and int(year) in YEARS:
         return competition_mdp(int(year), int(index))
-    raise ValueError(f"unknown MDP name {name!r}; known names: 'none', '2008-0'…'2008-9', '2009-0'…'2009-9'")
+    raise ValueError(
+        f"unknown MDP name {name!r}; known names: 'none', '2008-0'…'2008-9', '2009-0'…'2009-9'"
+    )
 
 
 def as_wind_object(wind) -> Wind:
@@ -143,9 +145,8 @@ def _north_parameter(rng: np.random.Generator, year: int) -> float:
     _, mean, std = _NORTH_MIXTURE[rng.choice(len(_NORTH_MIXTURE), p=weights)]
     while True:
         x = rng.normal(mean, std)
-        x = abs(x) if year == 2009 else x
-        if -1.0 <= x <= 1.0 and (year == 2008 or x <= 1.0):
-            return float(x)
+        if -1.0 <= x <= 1.0:  # the parameter range: [-1, 1] (2008), |x| in [0, 1] (2009)
+            return float(abs(x) if year == 2009 else x)
 
 
 def sample_mdp(rng: np.random.Generator, year: int = 2009) -> Wind:

@@ -43,9 +43,22 @@ def teacher_action(obs, out):
     linear_action(TEACHER_W, TEACHER_B, obs, out)
 
 
+@numba.njit(cache=True)
+def _teacher_rows(obs, out):
+    for k in range(obs.shape[0]):
+        linear_action(TEACHER_W, TEACHER_B, obs[k], out[k])
+
+
 def teacher(obs) -> np.ndarray:
-    """The teacher's action f(obs) for one observation (12,) or a batch (..., 12)."""
+    """The teacher's action f(obs) for one observation (12,) or a batch (..., 12).
+
+    The same numbers, bit for bit, as :func:`teacher_action` and the ``"baseline"`` policy of
+    :func:`pisrl.helicopter.rollout` (unclipped: the simulator clips to [−1, 1]).
+    """
     o = np.asarray(obs, dtype=np.float64)
-    if o.shape[-1:] != (12,):
+    if o.ndim == 0 or o.shape[-1] != 12:
         raise ValueError(f"obs must have 12 values in its last axis, got shape {o.shape}")
-    return o @ TEACHER_W.T + TEACHER_B
+    rows = np.ascontiguousarray(o.reshape(-1, 12))
+    out = np.empty((rows.shape[0], 4))
+    _teacher_rows(rows, out)
+    return out.reshape(o.shape[:-1] + (4,))

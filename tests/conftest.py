@@ -1,0 +1,39 @@
+"""Shared fixtures: the golden episodes; the Hypothesis profiles ("ci" is the default)."""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, settings
+
+DATA = Path(__file__).parent / "data"
+
+# "ci": reproducible and quick (the whole suite stays fast); "dev": a deeper search by hand,
+# `HYPOTHESIS_PROFILE=dev pytest`.
+settings.register_profile(
+    "ci",
+    deadline=None,
+    max_examples=20,
+    derandomize=True,
+    database=None,
+    suppress_health_check=[HealthCheck.too_slow],
+)
+settings.register_profile("dev", deadline=None, max_examples=300)
+settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
+
+
+@pytest.fixture(scope="session")
+def golden_noisefree() -> dict:
+    """The noise-free baseline episode on 2009 MDP 1 (``golden-mdp1-noisefree.json``)."""
+    return json.loads((DATA / "golden-mdp1-noisefree.json").read_text())
+
+
+@pytest.fixture(scope="session")
+def golden_normals() -> dict[str, np.ndarray]:
+    """The same episode with gust noise (``golden-mdp1-normals.npz``), as arrays."""
+    with np.load(DATA / "golden-mdp1-normals.npz", allow_pickle=False) as z:
+        return {k: z[k] for k in z.files}
