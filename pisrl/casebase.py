@@ -1,0 +1,1028 @@
+"""The case base CB of PI-SRL: cases ⟨s, a, V⟩ with exact 1-nearest-neighbour retrieval (Eq. 1).
+
+A *case* is a state s ∈ ℝⁿ (the 12 helicopter observations), an action a ∈ ℝᵐ (the 4 executed,
+clipped actions) and a value V (0 in step 1; the Monte Carlo estimate of Fig. 5 in step 2). Every
+case also carries
+
+* a stable integer **id**, handed out in increasing order and never reused, and
+* the episode in which it was **last used** (D2: the episode in which it was the nearest case
+  within θ at some step, or in which it was created or replaced), which Fig. 4 reads.
+
+Retrieval is the paper's Eq. 1, the Euclidean distance on the raw state vector, exact, with ties
+broken by the smaller id.
+
+Two layers
+----------
+The per-step loops of Fig. 3 and Fig. 6 (b) are compiled, so the storage is a
+:class:`CaseBaseData` (a NamedTuple of numpy arrays) and every operation on it is a module-level
+``numba.njit`` function that a compiled kernel can call:
+
+================================================ ==============================================
+:func:`nearest(data, s) <nearest>`               ``(slot, distance)``; slot −1 when CB is empty
+:func:`nearest_within(data, s, theta)`           ``(slot, distance)`` if distance < θ, else
+                                                 ``(−1, inf)``: the safety test, faster
+:func:`add_case(data, s, a, v, episode)`         new slot (needs capacity, see ``reserve``)
+:func:`replace_case(data, slot, a, v, episode)`  new action and value; the state stays
+:func:`mark_used(data, slot, episode)`           D2
+:func:`delete_slot(data, slot)`                  remove a case
+:func:`case_count`, :func:`case_id`,             size, id of a slot, whether ``(slot, id)``
+:func:`is_live`, :func:`free_capacity`           still names a live case, adds left
+================================================ ==============================================
+
+:class:`CaseBase` wraps one :class:`CaseBaseData` for Python code (id-based add / replace /
+delete, ``reserve``, ``copy``, ``save`` / ``load``, equality).
+
+Slots and identity
+------------------
+A case lives in a *slot* (a row of the arrays). Slots are reused after a deletion, ids never are:
+**the identity of a case is the pair (slot, id)**. A kernel that remembers a case across steps
+(Fig. 6, D4) keeps both and tests :func:`is_live` before it touches the slot again. A slot does not
+move while its case lives, and :meth:`CaseBase.reserve` keeps every slot where it was.
+
+The index
+---------
+Exact search over a few hundred to ~50 000 cases, one query per simulator step, with cases added
+online (Fig. 3 adds up to one per step):
+
+* a static **kd-tree** over most cases: median split on the widest side of the node's cell,
+  leaf buckets of at most ``leaf_size`` cases, a tight bounding box per node (computed bottom
+  up), the leaves' states copied contiguously;
+* a small **buffer** of the cases added since the tree was built, searched by brute force;
+* **tombstones** for deletions (the tree entry's id is cleared);
+* a rebuild of the tree (over every live case) when the buffer exceeds
+  ``max(min_buffer, tree size / buffer_ratio)`` or the tombstones an eighth of the tree, checked
+  after every add and every management call.
+
+The query is a depth-first branch-and-bound that starts from the previous query's answer (the
+*hint*: states along a trajectory are close, so its distance is already a tight bound), visits the
+nearer child first and prunes a node only when its box's lower bound is *strictly* larger than the
+best distance so far, so that every case tied with the best is still seen and the smallest id wins.
+The bound is exact in floating point: per dimension |q − box| ≤ |q − p| holds after rounding
+(rounding is monotonic) and the squared terms are summed in the same order as the distances. The
+search is therefore exactly the brute force of Eq. 1 (``tests/test_casebase.py`` proves it with
+hypothesis).
+
+Measured (``tests/bench/test_bench_casebase.py``, 2-core VM, states the baseline visits on 2009
+MDP 1): one query ≈ 2.8 / 5.0 / 8.8 µs at 1 000 / 10 000 / 50 000 cases (brute force: 7 / 75 µs
+at 1 000 / 10 000); a 6000-step case-base-policy episode ≈ 3.6 / 5.7 / 8.2 µs per step, the
+simulator and teacher alone ≈ 1.2 µs. A rebuild costs ≈ 3.5 ms at 10 000 cases and ≈ 18 ms at
+50 000; an addition plus Fig. 4 at a full case base of 50 000 ≈ 50 µs amortised.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+import os
+from pathlib import Path
+from typing import NamedTuple
+
+import numba
+import numpy as np
+
+from pisrl import storage
+
+# --------------------------------------------------------------------------------------------
+# Storage
+# --------------------------------------------------------------------------------------------
+# Counters kept in CaseBaseData.meta (int64), by index.
+M_LIVE = 0  # number of live cases |CB|
+M_NEXT_ID = 1  # the id the next added case receives
+M_HIGH = 2  # slots [0, M_HIGH) have held a case at some time
+M_FREE = 3  # number of entries on the free-slot stack
+M_TREE_N = 4  # entries in the kd-tree (live or tombstone)
+M_TREE_DEAD = 5  # tombstones in the kd-tree
+M_BUF_N = 6  # entries in the buffer (live or tombstone)
+M_NODES = 7  # nodes of the kd-tree
+M_LEAF = 8  # leaf size of the kd-tree
+M_MIN_BUF = 9  # rebuild when buffer + tombstones > max(M_MIN_BUF, tree size // M_RATIO)
+M_RATIO = 10
+M_HINT_SLOT = 11  # the previous query's answer (slot, id), the search's first bound
+M_HINT_ID = 12
+M_REBUILDS = 13  # number of tree builds (diagnostics)
+M_USED_LB = 14  # a lower bound of the smallest last_used among the live cases
+M_LRU_KEY = 15  # least-recently-used queue: the last_used its cases share,
+M_LRU_HEAD = 16  # its first entry not yet known to be stale,
+M_LRU_N = 17  # and its length (0: empty or invalid)
+N_META = 18
+
+FORMAT = "pisrl.casebase"
+FORMAT_VERSION = 1
+
+DEFAULT_LEAF_SIZE = 12
+DEFAULT_MIN_BUFFER = 64
+DEFAULT_BUFFER_RATIO = 64
+_STACK = 128  # depth-first stack of the query; the tree's depth is ≈ log2(n / leaf) + 1
+
+_I64_MAX = np.iinfo(np.int64).max
+_I64_MIN = np.iinfo(np.int64).min
+
+
+class CaseBaseData(NamedTuple):
+    """The arrays of one case base (``C`` = capacity in slots, ``n``/``m`` = state/action size).
+
+    Cases: ``states`` (C, n) float64, ``actions`` (C, m) float64, ``values`` (C,) float64,
+    ``last_used`` (C,) int64 (episode), ``ids`` (C,) int64 (−1 = free slot). Free-slot stack
+    ``free`` (C,). Counters ``meta`` (:data:`N_META`,) int64 (the ``M_*`` indices). Index:
+    ``tree_points`` (C, n) (states in leaf order), ``tree_slot``/``tree_id`` (C,) (−1 id =
+    tombstone), ``tree_pos`` (C,) (position of a slot in the tree, −1 if absent), nodes
+    ``node_lo``/``node_hi`` (N, n) boxes, ``node_start``/``node_end``/``node_left`` (N,) (−1 left =
+    leaf; the right child is ``left + 1``), buffer ``buf_slot``/``buf_id`` (C,), ``buf_pos`` (C,),
+    scratch arrays ``work`` (C,) int64, ``stack_node`` / ``stack_bound`` for the query, and the
+    least-recently-used queue ``lru_slot`` / ``lru_id`` (C,) (:func:`least_recently_used`).
+    """
+
+    states: np.ndarray
+    actions: np.ndarray
+    values: np.ndarray
+    last_used: np.ndarray
+    ids: np.ndarray
+    free: np.ndarray
+    meta: np.ndarray
+    tree_points: np.ndarray
+    tree_slot: np.ndarray
+    tree_id: np.ndarray
+    tree_pos: np.ndarray
+    node_lo: np.ndarray
+    node_hi: np.ndarray
+    node_start: np.ndarray
+    node_end: np.ndarray
+    node_left: np.ndarray
+    buf_slot: np.ndarray
+    buf_id: np.ndarray
+    buf_pos: np.ndarray
+    work: np.ndarray
+    stack_node: np.ndarray
+    stack_bound: np.ndarray
+    lru_slot: np.ndarray
+    lru_id: np.ndarray
+
+
+def _max_nodes(capacity: int, leaf_size: int) -> int:
+    # A node with more than `leaf_size` cases is split into halves, so every leaf holds at least
+    # (leaf_size + 1) // 2 cases: at most capacity / that leaves, and 2·leaves − 1 nodes.
+    return 2 * (capacity // max(1, (leaf_size + 1) // 2)) + 3
+
+
+def allocate(
+    capacity: int,
+    n_state: int = 12,
+    n_action: int = 4,
+    *,
+    leaf_size: int = DEFAULT_LEAF_SIZE,
+    min_buffer: int = DEFAULT_MIN_BUFFER,
+    buffer_ratio: int = DEFAULT_BUFFER_RATIO,
+) -> CaseBaseData:
+    """An empty :class:`CaseBaseData` with room for ``capacity`` cases."""
+    capacity = max(1, int(capacity))
+    nodes = _max_nodes(capacity, leaf_size)
+    meta = np.zeros(N_META, dtype=np.int64)
+    meta[M_LEAF] = leaf_size
+    meta[M_MIN_BUF] = min_buffer
+    meta[M_RATIO] = buffer_ratio
+    meta[M_HINT_SLOT] = -1
+    meta[M_HINT_ID] = -1
+    meta[M_USED_LB] = _I64_MIN
+    i64 = np.int64
+    return CaseBaseData(
+        states=np.zeros((capacity, n_state)),
+        actions=np.zeros((capacity, n_action)),
+        values=np.zeros(capacity),
+        last_used=np.zeros(capacity, dtype=i64),
+        ids=np.full(capacity, -1, dtype=i64),
+        free=np.zeros(capacity, dtype=i64),
+        meta=meta,
+        tree_points=np.zeros((capacity, n_state)),
+        tree_slot=np.full(capacity, -1, dtype=i64),
+        tree_id=np.full(capacity, -1, dtype=i64),
+        tree_pos=np.full(capacity, -1, dtype=i64),
+        node_lo=np.zeros((nodes, n_state)),
+        node_hi=np.zeros((nodes, n_state)),
+        node_start=np.zeros(nodes, dtype=i64),
+        node_end=np.zeros(nodes, dtype=i64),
+        node_left=np.full(nodes, -1, dtype=i64),
+        buf_slot=np.full(capacity, -1, dtype=i64),
+        buf_id=np.full(capacity, -1, dtype=i64),
+        buf_pos=np.full(capacity, -1, dtype=i64),
+        work=np.zeros(capacity, dtype=i64),
+        stack_node=np.zeros(_STACK, dtype=i64),
+        stack_bound=np.zeros(_STACK),
+        lru_slot=np.zeros(capacity, dtype=i64),
+        lru_id=np.zeros(capacity, dtype=i64),
+    )
+
+
+# --------------------------------------------------------------------------------------------
+# Compiled operations
+# --------------------------------------------------------------------------------------------
+@numba.njit(cache=True)
+def case_count(data):
+    """|CB|, the number of live cases."""
+    return data.meta[M_LIVE]
+
+
+@numba.njit(cache=True)
+def free_capacity(data):
+    """How many cases can still be added without :meth:`CaseBase.reserve`."""
+    return data.ids.shape[0] - data.meta[M_LIVE]
+
+
+@numba.njit(cache=True)
+def case_id(data, slot):
+    """The id of the case in ``slot`` (−1 if the slot is free)."""
+    return data.ids[slot]
+
+
+@numba.njit(cache=True)
+def is_live(data, slot, cid):
+    """Whether the case identified by ``(slot, cid)`` is still in the case base."""
+    return slot >= 0 and cid >= 0 and data.ids[slot] == cid
+
+
+@numba.njit(cache=True, inline="always")
+def _sq_dist(points, row, s):
+    """Squared Eq. 1 distance of ``points[row]`` to ``s``, summed over dimensions 0, 1, …"""
+    acc = 0.0
+    for i in range(s.shape[0]):
+        d = points[row, i] - s[i]
+        acc += d * d
+    return acc
+
+
+@numba.njit(cache=True, inline="always")
+def _box_bound(lo, hi, node, s):
+    """Squared distance from ``s`` to the box ``[lo[node], hi[node]]``: a lower bound of the
+    squared distance of every case in the node (branch-free: max(lo − x, x − hi, 0) per axis)."""
+    acc = 0.0
+    for i in range(s.shape[0]):
+        x = s[i]
+        d = max(max(lo[node, i] - x, x - hi[node, i]), 0.0)
+        acc += d * d
+    return acc
+
+
+@numba.njit(cache=True)
+def _search(data, s, bound):
+    """The case nearest to ``s`` among those with squared distance ≤ ``bound`` (ties: smaller id).
+
+    Returns ``(slot, squared distance)``, or ``(−1, bound)`` when no case is that near.
+    """
+    meta = data.meta
+    states = data.states
+    ids = data.ids
+    best = bound
+    best_slot = -1
+    best_id = _I64_MAX
+    # The previous answer, if still live, bounds the search from the start.
+    hint = meta[M_HINT_SLOT]
+    if hint >= 0 and ids[hint] == meta[M_HINT_ID]:
+        d = _sq_dist(states, hint, s)
+        if d <= best:
+            best = d
+            best_slot = hint
+            best_id = meta[M_HINT_ID]
+    # Buffer of recent additions: brute force.
+    buf_slot = data.buf_slot
+    buf_id = data.buf_id
+    for j in range(meta[M_BUF_N]):
+        cid = buf_id[j]
+        if cid < 0:
+            continue
+        slot = buf_slot[j]
+        d = _sq_dist(states, slot, s)
+        if d < best or (d == best and cid < best_id):
+            best = d
+            best_slot = slot
+            best_id = cid
+    # kd-tree: depth first, nearer child first, prune only on a strictly larger bound.
+    if meta[M_TREE_N] > 0:
+        lo = data.node_lo
+        hi = data.node_hi
+        node_left = data.node_left
+        node_start = data.node_start
+        node_end = data.node_end
+        points = data.tree_points
+        tree_id = data.tree_id
+        tree_slot = data.tree_slot
+        stack_node = data.stack_node
+        stack_bound = data.stack_bound
+        stack_node[0] = 0
+        stack_bound[0] = _box_bound(lo, hi, 0, s)
+        top = 1
+        while top > 0:
+            top -= 1
+            node = stack_node[top]
+            if stack_bound[top] > best:
+                continue
+            left = node_left[node]
+            if left < 0:
+                for j in range(node_start[node], node_end[node]):
+                    cid = tree_id[j]
+                    if cid < 0:
+                        continue
+                    d = _sq_dist(points, j, s)
+                    if d < best or (d == best and cid < best_id):
+                        best = d
+                        best_slot = tree_slot[j]
+                        best_id = cid
+                continue
+            b_left = _box_bound(lo, hi, left, s)
+            b_right = _box_bound(lo, hi, left + 1, s)
+            # Push the farther child first so that the nearer one is searched first.
+            if b_left <= b_right:
+                near, b_near, far, b_far = left, b_left, left + 1, b_right
+            else:
+                near, b_near, far, b_far = left + 1, b_right, left, b_left
+            if b_far <= best:
+                stack_node[top] = far
+                stack_bound[top] = b_far
+                top += 1
+            if b_near <= best:
+                stack_node[top] = near
+                stack_bound[top] = b_near
+                top += 1
+    if best_slot >= 0:
+        meta[M_HINT_SLOT] = best_slot
+        meta[M_HINT_ID] = best_id
+    return best_slot, best
+
+
+@numba.njit(cache=True)
+def nearest(data, s):
+    """The case nearest to ``s`` by Eq. 1: ``(slot, distance)``; ``(−1, inf)`` if CB is empty.
+
+    Exact; among cases at the same distance the one with the smallest id. (The query remembers
+    its answer as the next query's first bound; nothing else changes.)
+    """
+    if data.meta[M_LIVE] == 0:
+        return -1, np.inf
+    slot, sq = _search(data, s, np.inf)
+    return slot, math.sqrt(sq)
+
+
+@numba.njit(cache=True)
+def nearest_within(data, s, theta):
+    """The safety test: ``(slot, distance)`` of the nearest case if its distance is < θ (the state
+    is *known*), else ``(−1, inf)`` (*unknown*). Same answer as :func:`nearest` followed by the
+    test ``distance < theta``, found faster because the search starts from the bound θ.
+    """
+    if data.meta[M_LIVE] == 0 or not theta > 0.0:
+        return -1, np.inf
+    # Search a little beyond θ² so that rounding cannot drop a case with √d < θ, then test √d < θ.
+    slot, sq = _search(data, s, theta * theta * (1.0 + 1e-9))
+    if slot < 0:
+        return -1, np.inf
+    dist = math.sqrt(sq)
+    if dist < theta:
+        return slot, dist
+    return -1, np.inf
+
+
+@numba.njit(cache=True, inline="always")
+def _swap_rows(points, slots, ids, i, j):
+    for d in range(points.shape[1]):
+        tmp = points[i, d]
+        points[i, d] = points[j, d]
+        points[j, d] = tmp
+    tmp = slots[i]
+    slots[i] = slots[j]
+    slots[j] = tmp
+    tmp = ids[i]
+    ids[i] = ids[j]
+    ids[j] = tmp
+
+
+@numba.njit(cache=True)
+def _select(points, slots, ids, dim, lo, hi, k):
+    """Reorder rows ``lo … hi`` so that row ``k`` holds the k-th smallest ``points[·, dim]``,
+    smaller-or-equal keys before it and larger-or-equal after it (Hoare's FIND)."""
+    while hi > lo:
+        a = points[lo, dim]
+        b = points[(lo + hi) // 2, dim]
+        c = points[hi, dim]
+        if a > b:
+            a, b = b, a
+        if b > c:
+            b = c
+            if a > b:
+                b = a
+        pivot = b
+        i = lo
+        j = hi
+        while i <= j:
+            while points[i, dim] < pivot:
+                i += 1
+            while points[j, dim] > pivot:
+                j -= 1
+            if i <= j:
+                _swap_rows(points, slots, ids, i, j)
+                i += 1
+                j -= 1
+        if k <= j:
+            hi = j
+        elif k >= i:
+            lo = i
+        else:
+            return
+
+
+@numba.njit(cache=True)
+def _leaf_box(points, lo, hi, node, start, end):
+    """``lo[node]``, ``hi[node]`` ← the bounding box of ``points[start:end]``."""
+    for i in range(points.shape[1]):
+        lo[node, i] = points[start, i]
+        hi[node, i] = points[start, i]
+    for j in range(start + 1, end):
+        for i in range(points.shape[1]):
+            x = points[j, i]
+            if x < lo[node, i]:
+                lo[node, i] = x
+            if x > hi[node, i]:
+                hi[node, i] = x
+
+
+@numba.njit(cache=True)
+def rebuild_index(data):
+    """Build the kd-tree over every live case and empty the buffer."""
+    meta = data.meta
+    states = data.states
+    ids = data.ids
+    points = data.tree_points
+    tree_slot = data.tree_slot
+    tree_id = data.tree_id
+    lo = data.node_lo
+    hi = data.node_hi
+    n_state = states.shape[1]
+    leaf = meta[M_LEAF]
+    # Clear the old index.
+    for j in range(meta[M_TREE_N]):
+        data.tree_pos[tree_slot[j]] = -1
+    for j in range(meta[M_BUF_N]):
+        data.buf_pos[data.buf_slot[j]] = -1
+    meta[M_BUF_N] = 0
+    meta[M_TREE_DEAD] = 0
+    # The live cases, copied contiguously (the build reorders these rows in place).
+    n = 0
+    for slot in range(meta[M_HIGH]):
+        if ids[slot] >= 0:
+            for i in range(n_state):
+                points[n, i] = states[slot, i]
+            tree_slot[n] = slot
+            tree_id[n] = ids[slot]
+            n += 1
+    meta[M_TREE_N] = n
+    meta[M_REBUILDS] += 1
+    meta[M_NODES] = 0
+    if n == 0:
+        return
+    # Top down, breadth first: split a node of more than `leaf` cases at the median of the widest
+    # side of its cell (the region its parent's split leaves it; the root's cell is the cases'
+    # box). node_lo/node_hi hold the cells until the tight boxes replace them below.
+    node_start = data.node_start
+    node_end = data.node_end
+    node_left = data.node_left
+    _leaf_box(points, lo, hi, 0, 0, n)
+    node_start[0] = 0
+    node_end[0] = n
+    n_nodes = 1
+    node = 0
+    while node < n_nodes:
+        start = node_start[node]
+        end = node_end[node]
+        node_left[node] = -1
+        if end - start > leaf:
+            dim = 0
+            width = -1.0
+            for i in range(n_state):
+                w = hi[node, i] - lo[node, i]
+                if w > width:
+                    width = w
+                    dim = i
+            if width > 0.0:
+                mid = (start + end) // 2
+                _select(points, tree_slot, tree_id, dim, start, end - 1, mid)
+                split = points[mid, dim]
+                left = n_nodes
+                node_left[node] = left
+                n_nodes += 2
+                for child in (left, left + 1):
+                    for i in range(n_state):
+                        lo[child, i] = lo[node, i]
+                        hi[child, i] = hi[node, i]
+                hi[left, dim] = split
+                lo[left + 1, dim] = split
+                node_start[left] = start
+                node_end[left] = mid
+                node_start[left + 1] = mid
+                node_end[left + 1] = end
+        node += 1
+    meta[M_NODES] = n_nodes
+    # Bottom up: the tight box of each leaf's cases, then of each node's two children.
+    for node in range(n_nodes - 1, -1, -1):
+        left = node_left[node]
+        if left < 0:
+            _leaf_box(points, lo, hi, node, node_start[node], node_end[node])
+        else:
+            for i in range(n_state):
+                lo[node, i] = min(lo[left, i], lo[left + 1, i])
+                hi[node, i] = max(hi[left, i], hi[left + 1, i])
+    for j in range(n):
+        data.tree_pos[tree_slot[j]] = j
+
+
+@numba.njit(cache=True)
+def refresh_index(data):
+    """Rebuild the kd-tree when the buffer holds more than ``max(min_buffer, tree size /
+    buffer_ratio)`` cases, or when more than an eighth of the tree's entries are tombstones."""
+    meta = data.meta
+    limit = max(meta[M_MIN_BUF], meta[M_TREE_N] // meta[M_RATIO])
+    if (
+        meta[M_BUF_N] > limit
+        or meta[M_TREE_DEAD] > meta[M_TREE_N] // 8
+        or meta[M_BUF_N] >= data.buf_slot.shape[0]
+    ):
+        rebuild_index(data)
+
+
+@numba.njit(cache=True)
+def add_case(data, s, a, v, episode):
+    """Add the case ⟨s, a, v⟩ used in ``episode``; return its slot (its id is ``ids[slot]``).
+
+    Needs free capacity (:func:`free_capacity`; call :meth:`CaseBase.reserve` before a compiled
+    episode): raises ``ValueError`` when the arrays are full.
+    """
+    meta = data.meta
+    if meta[M_FREE] > 0:
+        meta[M_FREE] -= 1
+        slot = data.free[meta[M_FREE]]
+    elif meta[M_HIGH] < data.ids.shape[0]:
+        slot = meta[M_HIGH]
+        meta[M_HIGH] += 1
+    else:
+        raise ValueError("case base is full: call CaseBase.reserve(n) before the episode")
+    cid = meta[M_NEXT_ID]
+    meta[M_NEXT_ID] = cid + 1
+    for i in range(s.shape[0]):
+        data.states[slot, i] = s[i]
+    for i in range(a.shape[0]):
+        data.actions[slot, i] = a[i]
+    data.values[slot] = v
+    data.last_used[slot] = episode
+    data.ids[slot] = cid
+    meta[M_LIVE] += 1
+    # A new case has the largest id: it joins the LRU order behind every case used no later.
+    if episode < meta[M_USED_LB]:
+        meta[M_USED_LB] = episode
+    if episode < meta[M_LRU_KEY]:
+        meta[M_LRU_N] = 0
+    j = meta[M_BUF_N]
+    data.buf_slot[j] = slot
+    data.buf_id[j] = cid
+    data.buf_pos[slot] = j
+    meta[M_BUF_N] = j + 1
+    refresh_index(data)
+    return slot
+
+
+@numba.njit(cache=True)
+def delete_slot(data, slot):
+    """Delete the case in ``slot`` (its id is never handed out again)."""
+    meta = data.meta
+    if slot < 0 or slot >= data.ids.shape[0] or data.ids[slot] < 0:
+        raise ValueError("delete_slot: the slot holds no case")
+    data.ids[slot] = -1
+    j = data.tree_pos[slot]
+    if j >= 0:
+        data.tree_id[j] = -1
+        data.tree_pos[slot] = -1
+        meta[M_TREE_DEAD] += 1
+    j = data.buf_pos[slot]
+    if j >= 0:
+        data.buf_id[j] = -1
+        data.buf_pos[slot] = -1
+    data.free[meta[M_FREE]] = slot
+    meta[M_FREE] += 1
+    meta[M_LIVE] -= 1
+    if meta[M_LIVE] == 0:
+        rebuild_index(data)
+
+
+@numba.njit(cache=True, inline="always")
+def _set_last_used(data, slot, episode):
+    meta = data.meta
+    if episode < data.last_used[slot]:  # an earlier episode: the LRU queue may be out of order
+        meta[M_LRU_N] = 0
+    if episode < meta[M_USED_LB]:
+        meta[M_USED_LB] = episode
+    data.last_used[slot] = episode
+
+
+@numba.njit(cache=True)
+def mark_used(data, slot, episode):
+    """D2: the case in ``slot`` was used in ``episode``."""
+    _set_last_used(data, slot, episode)
+
+
+@numba.njit(cache=True)
+def replace_case(data, slot, a, v, episode):
+    """Replace the action and value of the case in ``slot`` (its state and id stay; D2: used)."""
+    if data.ids[slot] < 0:
+        raise ValueError("replace_case: the slot holds no case")
+    for i in range(a.shape[0]):
+        data.actions[slot, i] = a[i]
+    data.values[slot] = v
+    _set_last_used(data, slot, episode)
+
+
+@numba.njit(cache=True)
+def least_recently_used(data):
+    """The slot of the live case with the smallest (last_used, id): the least recently used
+    case, ties to the oldest; −1 if the case base is empty. Amortised O(1): the cases sharing the
+    smallest last_used are queued in id order by one scan and handed out until the queue runs
+    dry (a queued case used again since is skipped; an earlier last_used empties the queue)."""
+    meta = data.meta
+    ids = data.ids
+    last_used = data.last_used
+    while True:
+        key = meta[M_LRU_KEY]
+        for j in range(meta[M_LRU_HEAD], meta[M_LRU_N]):
+            slot = data.lru_slot[j]
+            if ids[slot] == data.lru_id[j] and last_used[slot] == key:
+                meta[M_LRU_HEAD] = j
+                return slot
+        if meta[M_LIVE] == 0:
+            meta[M_LRU_N] = 0
+            return -1
+        # Refill: every live case with the smallest last_used, in id order.
+        smallest = _I64_MAX
+        for slot in range(meta[M_HIGH]):
+            if ids[slot] >= 0 and last_used[slot] < smallest:
+                smallest = last_used[slot]
+        n = 0
+        for slot in range(meta[M_HIGH]):
+            if ids[slot] >= 0 and last_used[slot] == smallest:
+                data.lru_slot[n] = slot
+                n += 1
+        order = np.argsort(ids[data.lru_slot[:n]], kind="mergesort")
+        queued = data.lru_slot[:n][order]
+        for j in range(n):
+            data.lru_slot[j] = queued[j]
+            data.lru_id[j] = ids[queued[j]]
+        meta[M_LRU_KEY] = smallest
+        meta[M_LRU_HEAD] = 0
+        meta[M_LRU_N] = n
+        meta[M_USED_LB] = smallest
+
+
+@numba.njit(cache=True)
+def brute_force_nearest(data, s):
+    """Reference for the tests: Eq. 1 by scanning every slot (ties: smaller id)."""
+    best = np.inf
+    best_slot = -1
+    best_id = _I64_MAX
+    for slot in range(data.meta[M_HIGH]):
+        cid = data.ids[slot]
+        if cid < 0:
+            continue
+        d = _sq_dist(data.states, slot, s)
+        if d < best or (d == best and cid < best_id):
+            best = d
+            best_slot = slot
+            best_id = cid
+    return best_slot, math.sqrt(best)
+
+
+# --------------------------------------------------------------------------------------------
+# Python wrapper
+# --------------------------------------------------------------------------------------------
+class Neighbour(NamedTuple):
+    """A retrieved case: its ``id``, its ``slot`` and its Eq. 1 ``distance`` (−1, −1, inf: none)."""
+
+    id: int
+    slot: int
+    distance: float
+
+
+_ARRAYS = ("states", "actions", "values", "last_used", "ids")
+
+
+class CaseBase:
+    """A case base CB of cases ⟨s, a, V⟩ (see the module docstring).
+
+    ``n_state`` and ``n_action`` are the sizes of s and a (12 and 4 for the helicopter);
+    ``capacity`` the initial number of slots (it grows with :meth:`reserve`). The index
+    parameters (``leaf_size``, ``min_buffer``, ``buffer_ratio``) change speed, never answers.
+
+    The properties ``states`` (n, 12), ``actions`` (n, 4), ``values`` (n,), ``last_used`` (n,)
+    and ``ids`` (n,) are copies of the live cases ordered by id. Compiled kernels take
+    :attr:`data`; fetch it again after :meth:`reserve`, which may reallocate.
+    """
+
+    def __init__(
+        self,
+        n_state: int = 12,
+        n_action: int = 4,
+        capacity: int = 1024,
+        *,
+        leaf_size: int = DEFAULT_LEAF_SIZE,
+        min_buffer: int = DEFAULT_MIN_BUFFER,
+        buffer_ratio: int = DEFAULT_BUFFER_RATIO,
+    ):
+        for name, x in (("n_state", n_state), ("n_action", n_action), ("leaf_size", leaf_size)):
+            if isinstance(x, bool) or not isinstance(x, int | np.integer) or x < 1:
+                raise ValueError(f"{name} must be a positive integer, got {x!r}")
+        if min_buffer < 1 or buffer_ratio < 1:
+            raise ValueError("min_buffer and buffer_ratio must be positive")
+        self._data = allocate(
+            capacity,
+            n_state,
+            n_action,
+            leaf_size=leaf_size,
+            min_buffer=min_buffer,
+            buffer_ratio=buffer_ratio,
+        )
+
+    # ---- shape and contents -------------------------------------------------------------
+    @property
+    def data(self) -> CaseBaseData:
+        """The arrays, for compiled kernels (valid until the next :meth:`reserve`)."""
+        return self._data
+
+    @property
+    def n_state(self) -> int:
+        return self._data.states.shape[1]
+
+    @property
+    def n_action(self) -> int:
+        return self._data.actions.shape[1]
+
+    @property
+    def capacity(self) -> int:
+        return self._data.ids.shape[0]
+
+    @property
+    def next_id(self) -> int:
+        """The id the next added case will receive."""
+        return int(self._data.meta[M_NEXT_ID])
+
+    def __len__(self) -> int:
+        return int(self._data.meta[M_LIVE])
+
+    def _live_slots(self) -> np.ndarray:
+        ids = self._data.ids
+        slots = np.flatnonzero(ids >= 0)
+        return slots[np.argsort(ids[slots], kind="stable")]
+
+    @property
+    def slots(self) -> np.ndarray:
+        """The slots of the live cases, ordered by id."""
+        return self._live_slots()
+
+    @property
+    def states(self) -> np.ndarray:
+        return self._data.states[self._live_slots()]
+
+    @property
+    def actions(self) -> np.ndarray:
+        return self._data.actions[self._live_slots()]
+
+    @property
+    def values(self) -> np.ndarray:
+        return self._data.values[self._live_slots()]
+
+    @property
+    def last_used(self) -> np.ndarray:
+        return self._data.last_used[self._live_slots()]
+
+    @property
+    def ids(self) -> np.ndarray:
+        return self._data.ids[self._live_slots()]
+
+    def slot_of(self, case_id: int) -> int:
+        """The slot of the live case ``case_id`` (KeyError if there is none)."""
+        hit = np.flatnonzero(self._data.ids == case_id) if case_id >= 0 else ()
+        if len(hit) != 1:
+            raise KeyError(f"no live case with id {case_id}")
+        return int(hit[0])
+
+    def __contains__(self, case_id) -> bool:
+        return case_id >= 0 and bool(np.any(self._data.ids == case_id))
+
+    # ---- changes ------------------------------------------------------------------------
+    def _vector(self, x, size: int, name: str) -> np.ndarray:
+        arr = np.ascontiguousarray(x, dtype=np.float64)
+        if arr.shape != (size,):
+            raise ValueError(f"{name} must have shape ({size},), got {arr.shape}")
+        if not np.all(np.isfinite(arr)):
+            raise ValueError(f"{name} must be finite, got {arr}")
+        return arr
+
+    def add(self, state, action, value: float = 0.0, episode: int = 0) -> int:
+        """Add the case ⟨state, action, value⟩ (used in ``episode``); return its id."""
+        s = self._vector(state, self.n_state, "state")
+        a = self._vector(action, self.n_action, "action")
+        if not math.isfinite(value):
+            raise ValueError(f"value must be finite, got {value}")
+        self.reserve(1)
+        slot = add_case(self._data, s, a, float(value), int(episode))
+        return int(self._data.ids[slot])
+
+    def replace(self, case_id: int, action, value: float, episode: int) -> None:
+        """Give case ``case_id`` a new action and value (used in ``episode``)."""
+        a = self._vector(action, self.n_action, "action")
+        if not math.isfinite(value):
+            raise ValueError(f"value must be finite, got {value}")
+        replace_case(self._data, self.slot_of(case_id), a, float(value), int(episode))
+
+    def mark_used(self, case_id: int, episode: int) -> None:
+        mark_used(self._data, self.slot_of(case_id), int(episode))
+
+    def delete(self, case_id: int) -> None:
+        delete_slot(self._data, self.slot_of(case_id))
+        refresh_index(self._data)
+
+    def nearest(self, state) -> Neighbour:
+        """The nearest case to ``state`` by Eq. 1 (ties: smaller id)."""
+        slot, dist = nearest(self._data, self._vector(state, self.n_state, "state"))
+        if slot < 0:
+            return Neighbour(-1, -1, math.inf)
+        return Neighbour(int(self._data.ids[slot]), int(slot), float(dist))
+
+    def nearest_within(self, state, theta: float) -> Neighbour:
+        """The nearest case if it is nearer than θ (a *known* state), else (−1, −1, inf)."""
+        slot, dist = nearest_within(
+            self._data, self._vector(state, self.n_state, "state"), float(theta)
+        )
+        if slot < 0:
+            return Neighbour(-1, -1, math.inf)
+        return Neighbour(int(self._data.ids[slot]), int(slot), float(dist))
+
+    def reserve(self, n: int) -> None:
+        """Make room for ``n`` more cases without reallocation (call before a compiled episode).
+
+        Slots, ids and the index are kept; when the arrays grow, :attr:`data` is new.
+        """
+        d = self._data
+        free = self.capacity - len(self)
+        if free >= n:
+            return
+        new_cap = max(2 * self.capacity, len(self) + int(n))
+        meta = d.meta
+        new = allocate(
+            new_cap,
+            self.n_state,
+            self.n_action,
+            leaf_size=int(meta[M_LEAF]),
+            min_buffer=int(meta[M_MIN_BUF]),
+            buffer_ratio=int(meta[M_RATIO]),
+        )
+        cap = self.capacity
+        for name in _ARRAYS + ("free",):
+            getattr(new, name)[:cap] = getattr(d, name)
+        new.meta[:] = meta
+        new.meta[M_TREE_N] = 0
+        new.meta[M_BUF_N] = 0
+        new.meta[M_LRU_N] = 0
+        rebuild_index(new)
+        self._data = new
+
+    def rebuild_index(self) -> None:
+        """Rebuild the kd-tree over every case (answers never change; queries may get faster)."""
+        rebuild_index(self._data)
+
+    def copy(self) -> CaseBase:
+        """An independent copy (same slots, ids and index)."""
+        out = CaseBase.__new__(CaseBase)
+        out._data = CaseBaseData(*(x.copy() for x in self._data))
+        return out
+
+    # ---- equality and persistence ------------------------------------------------------
+    def arrays(self) -> dict[str, np.ndarray]:
+        """The canonical content: the live cases ordered by id, and the next id."""
+        slots = self._live_slots()
+        out = {name: getattr(self._data, name)[slots] for name in _ARRAYS}
+        out["next_id"] = np.array(self.next_id, dtype=np.int64)
+        return out
+
+    def __eq__(self, other) -> bool:
+        if not isinstance(other, CaseBase):
+            return NotImplemented
+        a, b = self.arrays(), other.arrays()
+        return all(
+            a[k].shape == b[k].shape
+            and a[k].dtype == b[k].dtype
+            and a[k].tobytes() == b[k].tobytes()
+            for k in a
+        )
+
+    __hash__ = None
+
+    def digest(self) -> str:
+        """SHA-256 of the canonical content (equal case bases have equal digests)."""
+        h = hashlib.sha256()
+        for k, v in sorted(self.arrays().items()):
+            h.update(k.encode())
+            h.update(str(v.dtype).encode())
+            h.update(str(v.shape).encode())
+            h.update(np.ascontiguousarray(v).tobytes())
+        return h.hexdigest()
+
+    def __repr__(self) -> str:
+        return f"CaseBase(cases={len(self)}, n_state={self.n_state}, n_action={self.n_action})"
+
+    def to_npz_bytes(self) -> bytes:
+        arrays = self.arrays()
+        arrays["format"] = np.array(FORMAT)
+        arrays["version"] = np.array(FORMAT_VERSION, dtype=np.int64)
+        return storage.npz_bytes(arrays)
+
+    def save(self, path: str | os.PathLike) -> Path:
+        """Write the case base to ``path`` (``.npz``, no pickle, atomic; same cases, same bytes)."""
+        return storage.atomic_write_bytes(path, self.to_npz_bytes())
+
+    @classmethod
+    def load(cls, path: str | os.PathLike, **index_options) -> CaseBase:
+        """Read a case base written by :meth:`save`; ``ValueError`` naming ``path`` if the file is
+        not a case base or is damaged."""
+        path = Path(path)
+
+        def bad(why: str) -> ValueError:
+            return ValueError(f"{path} is not a valid case base: {why}")
+
+        try:
+            # Opened here (not by np.load) so that a damaged zip never leaks the file handle.
+            with open(path, "rb") as f, np.load(f, allow_pickle=False) as npz:
+                z = {k: npz[k] for k in npz.files}
+        except FileNotFoundError:
+            raise
+        except Exception as err:  # zipfile.BadZipFile, ValueError, OSError, EOFError …
+            raise ValueError(f"{path} is not a readable case base (.npz): {err}") from err
+        if "format" not in z or "version" not in z:
+            raise bad(f"it has no format tag (arrays: {sorted(z)})")
+        if z["format"].shape != () or str(z["format"]) != FORMAT:
+            raise bad(f"its format tag is {z['format']!r}, expected {FORMAT!r}")
+        if z["version"].shape != () or int(z["version"]) != FORMAT_VERSION:
+            raise bad(f"format version {z['version']!r}, this code reads {FORMAT_VERSION}")
+        missing = [k for k in _ARRAYS + ("next_id",) if k not in z]
+        if missing:
+            raise bad(f"it lacks the arrays {missing}")
+        states, actions = z["states"], z["actions"]
+        values, last_used, ids = z["values"], z["last_used"], z["ids"]
+        if states.ndim != 2 or states.dtype != np.float64 or states.shape[1] < 1:
+            raise bad(f"states must be a 2-D float64 array, got {states.dtype} {states.shape}")
+        n = states.shape[0]
+        for name, arr, dtype, ndim in (
+            ("actions", actions, np.float64, 2),
+            ("values", values, np.float64, 1),
+            ("last_used", last_used, np.int64, 1),
+            ("ids", ids, np.int64, 1),
+            ("next_id", z["next_id"], np.int64, 0),
+        ):
+            if arr.dtype != dtype or arr.ndim != ndim or (ndim and arr.shape[0] != n):
+                raise bad(f"{name} has dtype {arr.dtype} and shape {arr.shape}, inconsistent")
+        if actions.shape[1] < 1:
+            raise bad("actions need at least one column")
+        if not (np.all(np.isfinite(states)) and np.all(np.isfinite(actions))):
+            raise bad("states and actions must be finite")
+        if not np.all(np.isfinite(values)):
+            raise bad("values must be finite")
+        next_id = int(z["next_id"])
+        if next_id < 0 or (n and (ids[0] < 0 or np.any(np.diff(ids) <= 0) or ids[-1] >= next_id)):
+            raise bad("ids must be non-negative, strictly increasing and below next_id")
+        out = cls(states.shape[1], actions.shape[1], capacity=max(n, 1), **index_options)
+        d = out._data
+        d.states[:n] = states
+        d.actions[:n] = actions
+        d.values[:n] = values
+        d.last_used[:n] = last_used
+        d.ids[:n] = ids
+        d.meta[M_LIVE] = n
+        d.meta[M_HIGH] = n
+        d.meta[M_NEXT_ID] = next_id
+        rebuild_index(d)
+        return out
+
+    @classmethod
+    def from_arrays(
+        cls, states, actions, values=None, last_used=None, *, capacity: int | None = None, **kw
+    ) -> CaseBase:
+        """A case base holding the given cases with ids 0, 1, … in order (for tests and benches)."""
+        states = np.asarray(states, dtype=np.float64)
+        actions = np.asarray(actions, dtype=np.float64)
+        n = states.shape[0]
+        values = np.zeros(n) if values is None else np.asarray(values, dtype=np.float64)
+        last_used = (
+            np.zeros(n, dtype=np.int64) if last_used is None else np.asarray(last_used, np.int64)
+        )
+        out = cls(states.shape[1], actions.shape[1], capacity=max(n, capacity or 1), **kw)
+        d = out._data
+        d.states[:n] = states
+        d.actions[:n] = actions
+        d.values[:n] = values
+        d.last_used[:n] = last_used
+        d.ids[:n] = np.arange(n)
+        d.meta[M_LIVE] = n
+        d.meta[M_HIGH] = n
+        d.meta[M_NEXT_ID] = n
+        rebuild_index(d)
+        return out
