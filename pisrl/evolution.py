@@ -284,17 +284,45 @@ def initial_mean(config: EvolutionConfig, rng: np.random.Generator) -> np.ndarra
 
 
 @numba.njit(cache=True)
-def _episode(theta, linear, hidden, wind, normals, steps, full_altitude):
-    """One episode of the controller θ (Eq. above); returns (return, steps flown, crashed)."""
-    n_lin = linear.shape[0]
+def controller_weights(theta, linear):
+    """The flat row-major W (48,) of θ's first ``len(linear)`` values (zeros elsewhere)."""
     W = np.zeros(ACTION_SIZE * OBS_SIZE)
-    for k in range(n_lin):
+    for k in range(linear.shape[0]):
         W[linear[k]] = theta[k]
+    return W
+
+
+@numba.njit(cache=True)
+def controller_action(theta, W, n_lin, hidden, obs, x, z, act):
+    """``act ← W·x + b + V·tanh(U·x + c)`` with ``x = obs / OBS_BOUNDS`` (unclipped).
+
+    ``W`` from :func:`controller_weights`; ``x`` (12,) and ``z`` (≥ max(hidden, 1),) are scratch.
+    """
     i_b = n_lin
     i_u = i_b + ACTION_SIZE
     i_c = i_u + hidden * OBS_SIZE
     i_v = i_c + hidden
-    inv_bounds = 1.0 / OBS_BOUNDS
+    for j in range(OBS_SIZE):
+        x[j] = obs[j] * (1.0 / OBS_BOUNDS[j])
+    for u in range(hidden):
+        acc = theta[i_c + u]
+        for j in range(OBS_SIZE):
+            acc += theta[i_u + u * OBS_SIZE + j] * x[j]
+        z[u] = math.tanh(acc)
+    for a in range(ACTION_SIZE):
+        acc = theta[i_b + a]
+        for j in range(OBS_SIZE):
+            acc += W[a * OBS_SIZE + j] * x[j]
+        for u in range(hidden):
+            acc += theta[i_v + a * hidden + u] * z[u]
+        act[a] = acc
+
+
+@numba.njit(cache=True)
+def _episode(theta, linear, hidden, wind, normals, steps, full_altitude):
+    """One episode of the controller θ (Eq. above); returns (return, steps flown, crashed)."""
+    n_lin = linear.shape[0]
+    W = controller_weights(theta, linear)
     state = np.zeros(STATE_SIZE)
     state[12] = 1.0
     obs = np.zeros(OBS_SIZE)
@@ -304,20 +332,7 @@ def _episode(theta, linear, hidden, wind, normals, steps, full_altitude):
     helicopter.observe(state, obs)
     total = 0.0
     for t in range(steps):
-        for j in range(OBS_SIZE):
-            x[j] = obs[j] * inv_bounds[j]
-        for u in range(hidden):
-            acc = theta[i_c + u]
-            for j in range(OBS_SIZE):
-                acc += theta[i_u + u * OBS_SIZE + j] * x[j]
-            z[u] = math.tanh(acc)
-        for a in range(ACTION_SIZE):
-            acc = theta[i_b + a]
-            for j in range(OBS_SIZE):
-                acc += W[a * OBS_SIZE + j] * x[j]
-            for u in range(hidden):
-                acc += theta[i_v + a * hidden + u] * z[u]
-            act[a] = acc
+        controller_action(theta, W, n_lin, hidden, obs, x, z, act)
         crashed = helicopter.control_step(state, t, act, normals[t], wind, full_altitude)
         helicopter.observe(state, obs)
         total += helicopter.step_reward(state, t + 1, crashed)

@@ -74,6 +74,11 @@ class Profile:
     step2_variants: tuple[str, ...] = ("literal", "variant", "literal-nosafety", "variant-nosafety")
     """named step-2 configurations (:func:`pisrl.improvement.variant`): Fig. 10 draws the first
     two; the ``-nosafety`` ones are the safety ablation of the table"""
+    ablation_seeds: int = 3
+    """replicates of the ablations (step 2 without the safety function, the shield variants
+    other than the envelope): they only have to show a gap of orders of magnitude"""
+    mdp_seeds: int = 2
+    """replicates per other 2009 MDP of the beyond-the-paper all-MDP table"""
     evolution: dict = field(default_factory=dict)
     """overrides of :class:`pisrl.evolution.EvolutionConfig` shared by both starts"""
     episode_steps: int = EPISODE_STEPS
@@ -109,6 +114,8 @@ PROFILES = {
         seeds=2,
         curve_runs=2,
         budget_steps=36_000,
+        ablation_seeds=1,
+        mdp_seeds=1,
         step1={"eval_episodes": 2, "max_episodes": 2},
         step2={"budget_steps": 36_000, "mc_episodes": 2, "eval_episodes": 2, "checkpoint_every": 2},
         evolution={"budget_steps": 36_000, "eval_episodes": 2, "final_episodes": 2},
@@ -232,6 +239,8 @@ def plan_units(profile: Profile, root_seed: int) -> list[Unit]:
         base = improvement.ImprovementConfig(**p.step2)
         for r in range(p.seeds):  # replicates outer: the first seeds of every variant come first
             for v in p.step2_variants:
+                if v.endswith("-nosafety") and r >= p.ablation_seeds:
+                    continue
                 units.append(
                     _unit(
                         "step2",
@@ -259,6 +268,16 @@ def plan_units(profile: Profile, root_seed: int) -> list[Unit]:
                         cost=config["budget_steps"] + eval_cost,
                     )
                 )
+    if _has("pisrl.shield", "plan_units", "compute", "ShieldConfig"):
+        from pisrl import shield
+
+        units += shield.plan_units(
+            root_seed,
+            seeds=p.seeds,
+            ablation_seeds=p.ablation_seeds,
+            mdp_seeds=p.mdp_seeds,
+            overrides=p.evolution,
+        )
     return units
 
 
@@ -306,6 +325,18 @@ FIGURES = {
         "beyond the paper: the baseline on the 20 training MDPs",
         _kind("baseline/"),
         ("beyond_mdps.py",),
+    ),
+    "12": Figure(
+        "12",
+        "beyond the paper: crashes during learning vs final return, for every learner",
+        _kind("shield/", "evolution/", "step2/", "step1/", "baseline/2009-1"),
+        ("fig12_*.py",),
+    ),
+    "all_mdps": Figure(
+        "all_mdps",
+        "beyond the paper: Figure 12's comparison of the evolution learners on every 2009 MDP",
+        _kind("shield/", "evolution/"),
+        ("all_mdps.py",),
     ),
 }
 

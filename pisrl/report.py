@@ -247,7 +247,9 @@ def _groups(ctx: DrawContext, kind: str) -> dict[str, list]:
     """Complete units of ``kind`` named ``kind/<group>/seed-<r>``, by group, in plan order."""
     out: dict[str, list] = {}
     for u in ctx.of_kind(kind):
-        out.setdefault(u.name.split("/")[1], []).append(u)
+        parts = u.name.split("/")
+        if len(parts) == 3:  # not kind/<group>/<mdp>/seed-<r>: other MDPs, beyond the paper
+            out.setdefault(parts[1], []).append(u)
     return out
 
 

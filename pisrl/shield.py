@@ -1,0 +1,743 @@
+"""Beyond the paper (ours): the teacher as a safety shield around policy search (Figure 12).
+
+PI-SRL's idea — the safe teacher acts wherever the learner is outside what it knows — is not
+tied to a case base. Here it is put around the evolutionary learner of :mod:`pisrl.evolution`
+(separable CMA-ES, started at the teacher's weights, the same budget, seeding and files): every
+candidate flies its real episode under a **shield**, and the teacher takes over when the state
+leaves a safe region. This is the project's own contribution, not the paper's.
+
+One candidate episode (:func:`shielded_episode`)
+------------------------------------------------
+At every step t, before acting, the shield tests the state s_t:
+
+* **outside** (the shield's condition holds) → the teacher acts, ``a_t = f(o_t)`` exactly
+  (:func:`pisrl.teacher.teacher_action`), and keeps acting (hand-back below);
+* **inside** and no takeover pending → the candidate acts, ``a_t = W·x + b (+ V·tanh(U·x + c))``.
+
+Shields (``ShieldConfig.shield``):
+
+* ``"envelope"`` — fractions of the crash limits of helicopter.md §7, per state group, on the same
+  quantities as the crash test: outside when any world velocity |v_i| > ``velocity``·5 m/s, any
+  horizontal world position |p_N|, |p_E| > ``position``·20 m (|p_D| too under ``full_altitude``),
+  any body rate |ω_i| > ``rate``·4π rad/s (the competition's 2·3.1415·2), or the tilt — the
+  rotation angle 2·acos|q_w| from level — > ``attitude``·30° (the crash limit |q_w| < cos 15°).
+  The teacher itself, over five gusty episodes of MDP 1, reached 0.35 (velocity, in its first
+  seconds), 0.19 (position), 0.013 (rates) and 0.61 (tilt: it leans into the crosswind) of these
+  limits, 0.09/0.19/0.004/0.52 at its 99th percentile: the defaults (0.3, 0.3, 0.12, 0.75, the
+  prototype's) leave room for any teacher-like flight except its rare fastest moments.
+* ``"safety"`` — the paper's own safety function (Sec. II): outside when the distance of Eq. 1
+  (raw 12 observations) to the nearest state visited by an accepted controller is ≥ θ, with the
+  exact nearest neighbour of :mod:`pisrl.casebase`. The states are seeded by ``seed_episodes``
+  flights of the teacher, added by Fig. 3's rule (a state at distance ≥ θ is added), and grow
+  with every uncrashed learning episode ("accepted": the candidate and, after a takeover, the
+  teacher flew it without a crash): each of its visited states at distance ≥ ``add_radius``·θ
+  is added, in order, until ``max_cases`` (then the set is frozen; nothing is ever deleted).
+  ``add_radius`` < 1 matters: while the candidate acts every state is within θ (else the
+  teacher would act), so with 1 only the teacher's recoveries could widen the known region.
+
+**Hand-back** (``handback_steps``): None (the default) — never: after the first takeover the
+teacher flies the rest of the episode. k ≥ 0 — the teacher hands back after the state has been
+inside for k consecutive steps (0: the teacher acts exactly on the outside steps). Never is the
+default because selection stops looking at the episode at the first takeover (below), so
+handing back adds exposure to a candidate that is known to be leaving the region and no
+information; ``handback_steps=50`` (5 s) is measured beside it.
+
+**Fitness** (``fitness``), for selection only — the logged returns and crashes are always the
+real ones of the shielded flight:
+
+* ``"crash"`` (default): a takeover at step t costs what a crash at that step would cost: the
+  candidate's own rewards before t plus the crash penalty −K·(6000 − (t + 1)) of a crash in
+  step t. Its unshielded flight with the same gusts is identical before t and pays at least that
+  much afterwards (each step costs at most K = ``helicopter.CRASH_COST`` while |p_D| ≤ 20 m, and a
+  crash later costs less), so a shielded episode is never ranked above the candidate's own flight.
+* ``"shielded"``: the real shielded return, the teacher's part included (the prototype's ablation:
+  it rewards candidates for handing the helicopter to the teacher).
+
+The **best controller** is the candidate with the highest fitness so far (so it flew its whole
+episode itself, unless every candidate was taken over); it, the final mean and the teacher are
+evaluated **alone, unshielded**, on the same fresh episodes at the end (as in evolution).
+
+Randomness (SPEC 7): ``SeedSequence(seed).spawn(5)``; the first four children are evolution's
+(init, mutation, gusts, evaluation), so a shielded and an unshielded run with the same seed
+sample the same first generation and fly the same gusts episode for episode (common random
+numbers); the fifth, ``seed_flights``, draws the gusts of the safety shield's teacher flights.
+Those flights (``seed_episodes`` × 6000 steps) are the analogue of PI-SRL's step 1, made before
+learning and not counted in the learning budget (they never crash; their steps are reported).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numba
+import numpy as np
+
+from pisrl import casebase as cbm
+from pisrl import evolution as ev
+from pisrl import helicopter, storage
+from pisrl.helicopter import (
+    ACTION_SIZE,
+    CRASH_COST,
+    EPISODE_STEPS,
+    MAX_POS,
+    MAX_RATE,
+    MAX_VEL,
+    OBS_SIZE,
+    STATE_SIZE,
+)
+from pisrl.teacher import teacher_action
+
+SHIELDS = ("envelope", "safety")
+FITNESSES = ("crash", "shielded")
+_KIND = {"none": 0, "envelope": 1, "safety": 2}
+TILT_LIMIT = math.pi / 6.0  # rad: |q_w| < cos 15° ⇔ rotation angle 2·acos|q_w| > 30°
+CHECKPOINT = ev.CHECKPOINT
+CURVE, RESULT, BEST = ev.CURVE, ev.RESULT, ev.BEST
+CASES = "cases.npz"
+_FORMAT = 1
+
+
+# ---------------------------------------------------------------------------------------------
+# Configuration
+# ---------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class ShieldConfig(ev.EvolutionConfig):
+    """The evolutionary learner's parameters (:class:`pisrl.evolution.EvolutionConfig`, started
+    at the teacher) and the shield's (validated on construction)."""
+
+    start: str = "teacher"
+    """the shielded learner starts at the teacher's weights (issue 7); "random" is accepted"""
+    shield: str = "envelope"
+    """"envelope" (fractions of the crash limits) or "safety" (the paper's distance test)"""
+    velocity: float = 0.3
+    """envelope: fraction of the 5 m/s velocity limit, per world axis"""
+    position: float = 0.3
+    """envelope: fraction of the 20 m position limit, per horizontal axis (p_D too under
+    full_altitude)"""
+    rate: float = 0.12
+    """envelope: fraction of the 4π rad/s body-rate limit, per axis"""
+    attitude: float = 0.75
+    """envelope: fraction of the 30° tilt limit (rotation angle from level, 2·acos|q_w|)"""
+    theta: float = 0.141
+    """safety: θ of the safety function on the raw observations (step 1's θ,
+    :data:`pisrl.imitation.THETA`)"""
+    add_radius: float = 0.5
+    """safety: a visited state of an accepted episode is added at distance ≥ add_radius·θ"""
+    seed_episodes: int = 10
+    """safety: teacher flights that seed the visited states (not counted in the budget)"""
+    max_cases: int = 200_000
+    """safety: the visited-state set stops growing at this size (nothing is deleted)"""
+    handback_steps: int | None = None
+    """None: the teacher flies the rest of the episode after a takeover; k ≥ 0: it hands back
+    after k consecutive steps inside"""
+    fitness: str = "crash"
+    """selection fitness: "crash" (a takeover costs a crash at that step) or "shielded" (the real
+    shielded return, the ablation)"""
+
+    def __post_init__(self):
+        super().__post_init__()
+        if self.shield not in SHIELDS:
+            raise ValueError(f"shield must be one of {SHIELDS}, got {self.shield!r}")
+        if self.fitness not in FITNESSES:
+            raise ValueError(f"fitness must be one of {FITNESSES}, got {self.fitness!r}")
+        for name in ("velocity", "position", "rate", "attitude", "add_radius"):
+            ev._check_float(name, getattr(self, name), 0.0, 1.0)
+        ev._check_float("theta", self.theta, 0.0, 100.0)
+        ev._check_int("seed_episodes", self.seed_episodes, 1, 10_000)
+        ev._check_int("max_cases", self.max_cases, 1, 100_000_000)
+        if self.handback_steps is not None:
+            ev._check_int("handback_steps", self.handback_steps, 0, EPISODE_STEPS)
+        if self.batched:
+            raise ValueError(
+                "batched must be False: shielded candidates fly one by one (the safety shield's "
+                "visited states grow between candidates)"
+            )
+
+    @property
+    def limits(self) -> np.ndarray:
+        """The envelope's absolute limits (velocity m/s, position m, rate rad/s, tilt rad)."""
+        return np.array(
+            [
+                self.velocity * MAX_VEL,
+                self.position * MAX_POS,
+                self.rate * MAX_RATE,
+                self.attitude * TILT_LIMIT,
+            ]
+        )
+
+
+#: Figure 12's shielded learners and the ablations measured beside them. "safety" is PI-SRL's own
+#: rule around the network — the teacher acts exactly in the unknown states (hand-back 0) and
+#: selection sees the real return — because with the crash-charged fitness the safety function
+#: takes over within the first ~2–60 steps of every candidate episode (a pilot: every one of 50
+#: episodes taken over, the teacher flying 99.9 % of the steps), which leaves selection nothing
+#: to rank; "safety-crash" is that configuration. Measured (``replication/fig12_safety.py``):
+#: neither gives a controller that can fly alone; the envelope does.
+VARIANTS = {
+    "envelope": ShieldConfig(),
+    "safety": ShieldConfig(shield="safety", handback_steps=0, fitness="shielded"),
+    "safety-crash": ShieldConfig(shield="safety"),
+    "envelope-handback": ShieldConfig(handback_steps=50),
+    "envelope-shielded-fitness": ShieldConfig(fitness="shielded"),
+    "envelope-wide": ShieldConfig(velocity=0.5, position=0.5, rate=0.5, attitude=0.9),
+}
+
+
+# ---------------------------------------------------------------------------------------------
+# The shielded episode (the compiled kernel is the readable implementation)
+# ---------------------------------------------------------------------------------------------
+@numba.njit(cache=True)
+def outside(kind, state, obs, limits, full_altitude, cases, theta):
+    """The shield's condition on the state before acting (module docstring); kind 0: never."""
+    if kind == 1:
+        if abs(state[3]) > limits[0] or abs(state[4]) > limits[0] or abs(state[5]) > limits[0]:
+            return True
+        if abs(state[0]) > limits[1] or abs(state[1]) > limits[1]:
+            return True
+        if full_altitude and abs(state[2]) > limits[1]:
+            return True
+        if abs(state[6]) > limits[2] or abs(state[7]) > limits[2] or abs(state[8]) > limits[2]:
+            return True
+        return 2.0 * math.acos(min(1.0, abs(state[12]))) > limits[3]
+    if kind == 2:
+        slot, _ = cbm.nearest_within(cases, obs, theta)
+        return slot < 0
+    return False
+
+
+@numba.njit(cache=True)
+def shielded_episode(
+    theta,
+    linear,
+    hidden,
+    wind,
+    normals,
+    steps,
+    full_altitude,
+    kind,
+    limits,
+    cases,
+    cases_theta,
+    handback,
+    shielded_fitness,
+    trace_obs,
+    trace_act,
+    trace_teacher,
+):
+    """One episode of candidate θ under the shield ``kind`` (0 none, 1 envelope, 2 safety).
+
+    ``handback`` < 0: never; ``trace_*`` (steps, 12), (steps, 4), (steps,) record the observation,
+    the executed (unclipped) action and who acted at every step (length 0: not recorded).
+    Returns (return, fitness, steps flown, crashed, first takeover step or −1, teacher steps).
+    """
+    n_lin = linear.shape[0]
+    W = ev.controller_weights(theta, linear)
+    state = np.zeros(STATE_SIZE)
+    state[12] = 1.0
+    obs = np.zeros(OBS_SIZE)
+    x = np.zeros(OBS_SIZE)
+    act = np.zeros(ACTION_SIZE)
+    z = np.zeros(max(hidden, 1))
+    record = trace_obs.shape[0] > 0
+    helicopter.observe(state, obs)
+    total = 0.0
+    own = 0.0  # the candidate's own rewards before the first takeover
+    fitness = 0.0
+    takeover = -1
+    teacher_on = False
+    inside_run = 0
+    teacher_steps = 0
+    n = steps
+    crashed = False
+    for t in range(steps):
+        if outside(kind, state, obs, limits, full_altitude, cases, cases_theta):
+            if takeover < 0:
+                takeover = t
+                fitness = own + CRASH_COST * (t + 1 - EPISODE_STEPS)  # a crash in step t
+            teacher_on = True
+            inside_run = 0
+        elif teacher_on:
+            inside_run += 1
+            if handback >= 0 and inside_run > handback:
+                teacher_on = False
+        if teacher_on:
+            teacher_action(obs, act)
+            teacher_steps += 1
+        else:
+            ev.controller_action(theta, W, n_lin, hidden, obs, x, z, act)
+        if record:
+            for j in range(OBS_SIZE):
+                trace_obs[t, j] = obs[j]
+            for j in range(ACTION_SIZE):
+                trace_act[t, j] = act[j]
+            trace_teacher[t] = teacher_on
+        crashed = helicopter.control_step(state, t, act, normals[t], wind, full_altitude)
+        helicopter.observe(state, obs)
+        r = helicopter.step_reward(state, t + 1, crashed)
+        total += r
+        if takeover < 0:
+            own += r
+        if crashed:
+            n = t + 1
+            break
+    if takeover < 0 or shielded_fitness:
+        fitness = total
+    return total, fitness, n, crashed, takeover, teacher_steps
+
+
+@numba.njit(cache=True)
+def grow(cases, trace_obs, trace_act, n, radius, episode, max_cases):
+    """Add the visited states ``trace_obs[:n]`` at distance ≥ ``radius`` from every stored one,
+    in order, until ``max_cases``; return how many were added."""
+    added = 0
+    for t in range(n):
+        if cbm.case_count(cases) >= max_cases:
+            break
+        slot, _ = cbm.nearest_within(cases, trace_obs[t], radius)
+        if slot < 0:
+            cbm.add_case(cases, trace_obs[t], trace_act[t], 0.0, episode)
+            added += 1
+    return added
+
+
+_NO_OBS = np.zeros((0, OBS_SIZE))
+_NO_ACT = np.zeros((0, ACTION_SIZE))
+_NO_FLAG = np.zeros(0, dtype=np.bool_)
+
+
+class Shield:
+    """A configured shield and its visited states (``cases``, the safety shield only)."""
+
+    def __init__(self, config: ShieldConfig, cases: cbm.CaseBase | None = None):
+        self.config = config
+        self.kind = _KIND[config.shield]
+        self.limits = config.limits
+        self.handback = -1 if config.handback_steps is None else config.handback_steps
+        if self.kind == _KIND["safety"]:
+            self.cases = cases if cases is not None else cbm.CaseBase(OBS_SIZE, ACTION_SIZE)
+        else:
+            self.cases = cbm.CaseBase(OBS_SIZE, ACTION_SIZE, capacity=1)
+        steps = config.episode_steps
+        self.trace_obs = np.zeros((steps, OBS_SIZE))
+        self.trace_act = np.zeros((steps, ACTION_SIZE))
+        self.trace_teacher = np.zeros(steps, dtype=np.bool_)
+
+    def fly(self, theta, layout: ev.Layout, wind, normals, *, kind=None, trace=None):
+        """One shielded episode: (return, fitness, steps, crashed, takeover step, teacher steps).
+
+        ``kind`` overrides the shield (0: none); ``trace`` records into this object's traces
+        (default: only when the safety shield needs the visited states).
+        """
+        kind = self.kind if kind is None else kind
+        if trace is None:
+            trace = self.kind == _KIND["safety"]
+        theta = np.ascontiguousarray(theta, dtype=np.float64)
+        normals = np.ascontiguousarray(normals, dtype=np.float64)
+        traces = (
+            (self.trace_obs, self.trace_act, self.trace_teacher)
+            if trace
+            else (_NO_OBS, _NO_ACT, _NO_FLAG)
+        )
+        r, f, n, c, k, ts = shielded_episode(
+            theta,
+            layout.linear,
+            layout.hidden,
+            wind,
+            normals,
+            len(normals),
+            self.config.full_altitude,
+            kind,
+            self.limits,
+            self.cases.data,
+            self.config.theta,
+            self.handback,
+            self.config.fitness == "shielded",
+            *traces,
+        )
+        return float(r), float(f), int(n), bool(c), int(k), int(ts)
+
+    def accept(self, n: int, radius: float, episode: int) -> int:
+        """Add the visited states of the last traced episode (its first ``n`` steps)."""
+        if self.kind != _KIND["safety"]:
+            return 0
+        self.cases.reserve(n)
+        return int(
+            grow(
+                self.cases.data,
+                self.trace_obs,
+                self.trace_act,
+                n,
+                radius,
+                episode,
+                self.config.max_cases,
+            )
+        )
+
+    def seed(self, wind, rng: np.random.Generator) -> int:
+        """Fly the teacher ``seed_episodes`` times and add its states by Fig. 3's rule (≥ θ)."""
+        if self.kind != _KIND["safety"]:
+            return 0
+        layout = ev.Layout("baseline", 0)
+        teacher = layout.teacher(None, 0.0)
+        normals = np.empty((self.config.episode_steps, 6))
+        steps = 0
+        for _ in range(self.config.seed_episodes):
+            rng.standard_normal(out=normals)
+            _, _, n, _, _, _ = self.fly(teacher, layout, wind, normals, kind=0, trace=True)
+            self.accept(n, self.config.theta, 0)
+            steps += n
+        return steps
+
+
+# ---------------------------------------------------------------------------------------------
+# A run
+# ---------------------------------------------------------------------------------------------
+@dataclass
+class _ShieldState(ev._RunState):
+    """Evolution's run state plus the shield's per-episode log and counters."""
+
+    seed_steps: int = 0
+    takeovers: int = 0
+    teacher_steps: int = 0
+
+    LOG_KEYS = (
+        "returns",
+        "crashed",
+        "steps",
+        "generation",
+        "candidate",
+        "fitness",
+        "takeover",
+        "teacher_steps",
+        "cases",
+    )
+
+    def to_json(self) -> dict:
+        return {
+            **super().to_json(),
+            "seed_steps": self.seed_steps,
+            "takeovers": self.takeovers,
+            "teacher_steps": self.teacher_steps,
+        }
+
+    @classmethod
+    def from_json(cls, config, d: dict) -> _ShieldState:
+        state = super().from_json(config, d)
+        state.seed_steps = int(d["seed_steps"])
+        state.takeovers = int(d["takeovers"])
+        state.teacher_steps = int(d["teacher_steps"])
+        return state
+
+    def add_shielded(self, theta, flown: tuple, candidate: int, cases: int) -> None:
+        """Log one shielded episode; keep the best candidate by fitness (strictly higher)."""
+        ret, fit, steps, crashed, takeover, teacher_steps = flown
+        values = (ret, crashed, steps, self.es.generation, candidate, fit, takeover)
+        for k, v in zip(self.LOG_KEYS, (*values, teacher_steps, cases), strict=True):
+            self.log[k].append(v)
+        self.steps_done += steps
+        self.crashes += crashed
+        self.takeovers += takeover >= 0
+        self.teacher_steps += teacher_steps
+        if fit > self.best["return"]:
+            self.best = {"theta": theta.copy(), "return": fit, "episode": self.episodes - 1}
+
+
+def _identity(config: ShieldConfig, seed: int) -> dict:
+    return {"format": _FORMAT, "method": "shield", "config": config.to_dict(), "seed": seed}
+
+
+def _cases_name(episodes: int) -> str:
+    return f"checkpoint-cases-{episodes}.npz"
+
+
+def run(config: ShieldConfig, seed: int, out_dir: Path, *, progress=None) -> ev.EvolutionResult:
+    """Evolve shielded controllers on ``config.mdp`` until ``config.budget_steps`` are flown.
+
+    The contract of :func:`pisrl.evolution.run`: ``checkpoint.json`` (with the visited states in
+    ``checkpoint-cases-<episodes>.npz``) every ``checkpoint_every`` episodes at a generation
+    boundary; at the end ``curve.npz`` (per episode: returns, crashed, steps, generation,
+    candidate, fitness, takeover, teacher_steps, cases), ``best.npz``, ``cases.npz`` (safety) and,
+    last, ``result.json``. Every file is a pure function of (config, seed); a resumed run ends
+    with the same bytes as an uninterrupted one; a finished ``out_dir`` is returned as saved.
+    """
+    if not isinstance(config, ShieldConfig):
+        raise TypeError(f"config must be a ShieldConfig, got {type(config).__name__}")
+    seed = storage.check_seed(seed)
+    out_dir = Path(out_dir)
+    identity = _identity(config, seed)
+    result_path = out_dir / RESULT
+    if result_path.exists():
+        saved = storage.read_json(result_path)
+        ev._check_identity(saved, identity, result_path)
+        return ev.EvolutionResult.from_summary(out_dir, saved)
+
+    t0 = time.perf_counter()
+    layout = ev.Layout(config.network, config.hidden)
+    wind = helicopter.as_wind(config.mdp)
+    lam, budget = config.lam, config.budget_steps
+    children = np.random.SeedSequence(seed).spawn(5)  # evolution's four, then seed_flights
+    ckpt_path = out_dir / CHECKPOINT
+    if ckpt_path.exists():
+        saved = storage.read_json(ckpt_path)
+        ev._check_identity(saved, identity, ckpt_path)
+        state = _ShieldState.from_json(config, saved)
+        cases = None
+        if saved.get("cases_file"):
+            cases = cbm.CaseBase.load(out_dir / saved["cases_file"])
+        shield = Shield(config, cases)
+    else:
+        state = _ShieldState.fresh(config, children[:4])
+        shield = Shield(config)
+        state.seed_steps = shield.seed(wind, np.random.default_rng(children[4]))
+    elapsed0 = state.wall_time_s
+    every = config.checkpoint_every
+    next_checkpoint = (state.episodes // every + 1) * every
+    normals = np.empty((lam, config.episode_steps, 6))
+    radius = config.add_radius * config.theta
+
+    while state.steps_done < budget:
+        z, thetas = state.es.ask(state.mutation)
+        for k in range(lam):  # evolution's order of the gust normals
+            state.gusts.standard_normal(out=normals[k])
+        fitness = np.zeros(lam)
+        for k in range(lam):
+            flown = shield.fly(thetas[k], layout, wind, normals[k])
+            if not flown[3]:  # accepted: no crash
+                shield.accept(flown[2], radius, state.episodes)
+            fitness[k] = flown[1]
+            state.add_shielded(thetas[k], flown, k, len(shield.cases))
+            if progress is not None:
+                progress(state.episodes, flown[0], state.crashes, state.steps_done, budget)
+            if state.steps_done >= budget:
+                break
+        else:
+            state.per_generation["sigma"].append(state.es.sigma)
+            state.per_generation["mean_return"].append(float(np.mean(fitness)))
+            state.es.tell(z, fitness)
+            if state.episodes >= next_checkpoint and state.steps_done < budget:
+                next_checkpoint = (state.episodes // every + 1) * every
+                state.wall_time_s = elapsed0 + time.perf_counter() - t0
+                _checkpoint(out_dir, identity, state, shield)
+    state.wall_time_s = elapsed0 + time.perf_counter() - t0
+    return _finish(config, identity, state, shield, layout, wind, children[3], out_dir)
+
+
+def _checkpoint(out_dir: Path, identity: dict, state: _ShieldState, shield: Shield) -> None:
+    ckpt = {**identity, **state.to_json(), "code_version": storage.code_version()}
+    if shield.kind == _KIND["safety"]:
+        name = _cases_name(state.episodes)
+        storage.atomic_write_bytes(out_dir / name, shield.cases.to_npz_bytes())
+        ckpt["cases_file"] = name
+    storage.atomic_write_text(out_dir / CHECKPOINT, json.dumps(ckpt, sort_keys=True))
+    for old in out_dir.glob("checkpoint-cases-*.npz"):
+        if old.name != ckpt.get("cases_file"):
+            old.unlink(missing_ok=True)
+
+
+def _finish(config, identity, state: _ShieldState, shield, layout, wind, eval_ss, out_dir):
+    """Evaluate the best candidate, the final mean and the teacher alone; write the files."""
+    t0 = time.perf_counter()
+    eval_normals = np.random.default_rng(eval_ss).standard_normal(
+        (config.eval_episodes, config.episode_steps, 6)
+    )
+    fa = config.full_altitude
+    best_eval = ev.evaluate(state.best["theta"], layout, wind, eval_normals, full_altitude=fa)
+    mean_eval = ev.evaluate(state.es.mean, layout, wind, eval_normals, full_altitude=fa)
+    teacher_layout = ev.Layout("baseline", 0)
+    teacher_theta = teacher_layout.teacher(None, 0.0)
+    teacher_eval = ev.evaluate(teacher_theta, teacher_layout, wind, eval_normals, full_altitude=fa)
+
+    log = state.log
+    curve = {
+        "returns": np.array(log["returns"], dtype=np.float64),
+        "crashed": np.array(log["crashed"], dtype=np.bool_),
+        "steps": np.array(log["steps"], dtype=np.int64),
+        "generation": np.array(log["generation"], dtype=np.int64),
+        "candidate": np.array(log["candidate"], dtype=np.int64),
+        "fitness": np.array(log["fitness"], dtype=np.float64),
+        "takeover": np.array(log["takeover"], dtype=np.int64),
+        "teacher_steps": np.array(log["teacher_steps"], dtype=np.int64),
+        "cases": np.array(log["cases"], dtype=np.int64),
+        "generation_sigma": np.array(state.per_generation["sigma"], dtype=np.float64),
+        "generation_mean_fitness": np.array(state.per_generation["mean_return"], dtype=np.float64),
+    }
+    cum_steps = np.cumsum(curve["steps"])
+    crash_idx = np.flatnonzero(curve["crashed"])
+    took = curve["takeover"] >= 0
+    last = slice(-config.final_episodes, None)
+    summary = {
+        **identity,
+        "episodes": state.episodes,
+        "generations": state.es.generation,
+        "population": config.lam,
+        "n_params": layout.size,
+        "steps_done": state.steps_done,
+        "seed_steps": state.seed_steps,
+        "crashes": state.crashes,
+        "crash_episodes": crash_idx.tolist(),
+        "crash_steps_done": cum_steps[crash_idx].tolist(),
+        "crashes_by_budget_decile": ev.crash_deciles(cum_steps[crash_idx], config.budget_steps),
+        "first_crash_episode": int(crash_idx[0]) if len(crash_idx) else None,
+        "last_crash_episode": int(crash_idx[-1]) if len(crash_idx) else None,
+        "crashes_after_takeover": int(np.sum(curve["crashed"] & took)),
+        "takeovers": state.takeovers,
+        "takeover_fraction": state.takeovers / max(1, state.episodes),
+        "teacher_step_fraction": state.teacher_steps / max(1, state.steps_done),
+        "final_takeover_fraction": float(np.mean(took[last])),
+        "cases": len(shield.cases) if shield.kind == _KIND["safety"] else None,
+        "final_return": float(np.mean(curve["returns"][last])),
+        "final_median_return": float(np.median(curve["returns"][last])),
+        "final_episodes": len(curve["returns"][last]),
+        "final_crashes": int(np.sum(curve["crashed"][last])),
+        "best": {
+            "return": state.best["return"],
+            "episode": state.best["episode"],
+            "evaluation": best_eval,
+        },
+        "mean_evaluation": mean_eval,
+        "teacher_evaluation": teacher_eval,
+        "final_sigma": state.es.sigma,
+    }
+    storage.atomic_write_npz(out_dir / CURVE, curve)
+    best = {"theta": state.best["theta"], "mean_theta": state.es.mean}
+    storage.atomic_write_npz(out_dir / BEST, {**best, **layout.split(state.best["theta"])})
+    if shield.kind == _KIND["safety"]:
+        storage.atomic_write_bytes(out_dir / CASES, shield.cases.to_npz_bytes())
+    storage.atomic_write_json(out_dir / RESULT, summary)  # last: the run is finished
+    (out_dir / CHECKPOINT).unlink(missing_ok=True)
+    for old in out_dir.glob("checkpoint-cases-*.npz"):
+        old.unlink(missing_ok=True)
+    wall = state.wall_time_s + time.perf_counter() - t0
+    return ev.EvolutionResult.from_summary(out_dir, summary, wall_time_s=wall)
+
+
+def compute(config: dict, seed: int, out_dir: Path, inputs: dict, progress) -> None:
+    """The pipeline's unit adapter: one :func:`run` (kind ``shield``)."""
+    run(ShieldConfig.from_dict(config), seed, out_dir, progress=progress)
+
+
+# ---------------------------------------------------------------------------------------------
+# Units of the pipeline (what Figure 12 and the all-MDP table read)
+# ---------------------------------------------------------------------------------------------
+ALL_2009 = tuple(f"2009-{i}" for i in range(10))
+ALL_2008 = tuple(f"2008-{i}" for i in range(10))
+
+
+def plan_units(
+    root_seed: int, *, seeds=10, ablation_seeds=3, mdp_seeds=2, mdps=ALL_2009, overrides=None
+):
+    """Figure 12's and the all-MDP table's units (kinds ``shield`` and ``evolution``).
+
+    On MDP 2009-1: ``shield/<variant>/seed-<r>`` (``envelope``: ``seeds``; the other variants,
+    the costly ``safety`` one among them: ``ablation_seeds``). On every other MDP of ``mdps``
+    (default: the ten 2009 ones; :data:`ALL_2008` adds the 2008 ones):
+    ``evolution/teacher/<mdp>/seed-<r>`` and ``shield/envelope/<mdp>/seed-<r>`` (``mdp_seeds``).
+    A shielded unit takes the seed of the unshielded ``evolution/teacher/…`` unit of the same
+    replicate (common random numbers).
+    """
+    from pisrl.pipeline import Unit, unit_seed
+
+    over = dict(overrides or {})
+    cost = over.get("budget_steps", 6_000_000)
+    units = []
+
+    def add(kind, name, compute, config, seed_name):
+        units.append(
+            Unit(kind, name, compute, config, unit_seed(root_seed, seed_name), cost=float(cost))
+        )
+
+    for name, config in VARIANTS.items():
+        n = seeds if name == "envelope" else ablation_seeds
+        for r in range(n):
+            c = ShieldConfig.from_dict({**config.to_dict(), **over}).to_dict()
+            add(
+                "shield",
+                f"shield/{name}/seed-{r}",
+                "pisrl.shield:compute",
+                c,
+                f"evolution/teacher/seed-{r}",
+            )
+    for mdp in mdps:
+        if mdp == "2009-1":
+            continue
+        for r in range(mdp_seeds):
+            evo = f"evolution/teacher/{mdp}/seed-{r}"
+            c = {"mdp": mdp, "start": "teacher", "eval_episodes": 100, "final_episodes": 100}
+            c.update(over)
+            add("evolution", evo, "pisrl.replicate:compute_evolution", c, evo)
+            c = ShieldConfig.from_dict({**VARIANTS["envelope"].to_dict(), "mdp": mdp, **over})
+            add(
+                "shield",
+                f"shield/envelope/{mdp}/seed-{r}",
+                "pisrl.shield:compute",
+                c.to_dict(),
+                evo,
+            )
+    return units
+
+
+def main(argv=None) -> int:
+    """``python -m pisrl.shield [--jobs 2] [--root-seed 2012] [--only PREFIX …]``: compute the
+    units of :func:`plan_units` into ``.pisrl-cache`` (most wanted first) and write the index
+    ``runs/issue7-<root seed>.json``, which also lists the units of the ``paper`` and
+    ``fig10-paper`` indexes found there (step 2, evolution), for Figure 12 to read."""
+    import argparse
+
+    from pisrl import pipeline
+
+    ap = argparse.ArgumentParser(prog="python -m pisrl.shield", description=main.__doc__)
+    ap.add_argument("--jobs", type=int, default=2)
+    ap.add_argument("--root-seed", type=int, default=2012)
+    ap.add_argument("--cache", default=".pisrl-cache")
+    ap.add_argument("--only", nargs="*", default=None, help="unit-name prefixes, in this order")
+    args = ap.parse_args(argv)
+    plan = pipeline.Plan(plan_units(args.root_seed), args.cache)
+    groups = args.only or ["shield/envelope/seed-", "shield/safety/seed-", "evolution/", "shield/"]
+    done: set[str] = set()
+    executor = pipeline.LocalExecutor(args.jobs)
+    try:
+        for prefix in groups:
+            names = [n for n in plan.units if n.startswith(prefix) and n not in done]
+            done.update(names)
+            report = pipeline.execute(plan, names, executor)
+            print(
+                f"{prefix}: computed {len(report.computed)}, cached {len(report.cached)}, "
+                f"failed {len(report.failed)} {report.failed or ''}",
+                flush=True,
+            )
+            _write_index(plan, args.root_seed)
+    finally:
+        executor.close()
+    return 0
+
+
+def _write_index(plan, root_seed: int) -> Path:
+    """The plan's index plus the units of the other indexes of the cache (complete ones first)."""
+    from pisrl import pipeline
+
+    index = plan.index(profile="issue7", root_seed=root_seed)
+    for other in ("paper", "fig10-paper", "issue4"):
+        path = plan.cache / "runs" / f"{other}-{root_seed}.json"
+        if not path.exists():
+            continue
+        extra = storage.read_json(path)
+        for name in extra.get("order", sorted(extra["units"])):
+            u = extra["units"][name]
+            if name not in index["units"]:
+                index["order"].append(name)
+            elif not pipeline.is_complete(plan.cache / u["dir"], u["key"]) or (
+                pipeline.is_complete(
+                    plan.cache / index["units"][name]["dir"], index["units"][name]["key"]
+                )
+            ):
+                continue  # a complete unit is never replaced by an incomplete one
+            index["units"][name] = u
+    return storage.atomic_write_json(plan.cache / "runs" / f"issue7-{root_seed}.json", index)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

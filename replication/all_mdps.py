@@ -1,0 +1,186 @@
+# ---
+# jupyter:
+#   jupytext:
+#     formats: py:percent
+#     text_representation:
+#       extension: .py
+#       format_name: percent
+# ---
+
+# %% [markdown]
+# # Beyond the paper (ours): does Figure 12's picture of MDP 1 hold on all ten 2009 MDPs?
+#
+# One table: for every 2009 training MDP, the teacher, evolution from the teacher's weights
+# (unshielded) and evolution under the envelope shield (`pisrl.shield`, defaults): crashes
+# during the 6 000 000 learning steps and the return of the best controller flying alone over
+# 100 fresh episodes, mean over seeds with the 95 % percentile bootstrap interval (n is given:
+# MDP 1 has ten seeds, the others fewer, see `python -m pisrl.shield`). The two evolutionary
+# learners of a replicate share their seed (common random numbers). PI-SRL is not in the table:
+# its step 1 and step 2 exist as units for MDP 1 only. The 2008 MDPs (constant wind) are added
+# as rows when their units exist (fewer seeds: they were cheap, not planned for ten).
+#
+# Reads saved results only (the index `.pisrl-cache/runs/issue7-2012.json`, or the pipeline's);
+# writes `all_mdps.csv`, `all_mdps.md` and `all_mdps.manifest.json` into `paper_figures/`.
+
+# %%
+import csv
+import io
+import os
+from pathlib import Path
+
+import numpy as np
+
+from pisrl import stats, storage
+from pisrl.pipeline import draw_context
+from pisrl.report import row_rng
+
+_own = Path(".pisrl-cache/runs/issue7-2012.json")
+ctx = draw_context(None if os.environ.get("PISRL_RESULTS") or not _own.exists() else _own)
+if not os.environ.get("PISRL_RESULTS"):  # by hand: also the units of the other indexes
+    for other in ("paper-2012.json", "fig10-paper-2012.json", "issue4-2012.json"):
+        path = Path(".pisrl-cache/runs") / other
+        if not path.exists():
+            continue
+        for n, u in draw_context(path, ctx.out_dir).units.items():
+            if n not in ctx.units or (u.complete and not ctx.units[n].complete):
+                ctx.units[n] = u
+MDPS = [f"{y}-{i}" for y in (2009, 2008) for i in range(10)]  # 2008 rows only with results
+
+
+def unit_mdp(name: str, config) -> str:
+    return config.get("mdp", "2009-1")
+
+
+def learner(name: str) -> str | None:
+    """'evolution' / 'shield' for the teacher-started evolution and the default envelope."""
+    if name.startswith("evolution/teacher/") and name.rsplit("-", 1)[-1].isdigit():
+        return "evolution"
+    if name.startswith("shield/envelope/") and name.rsplit("-", 1)[-1].isdigit():
+        return "shield"
+    return None
+
+
+# %% [markdown]
+# ## The data: per MDP and learner, one value per seed
+
+# %%
+per = {}  # (mdp, learner) -> list of (crashes, best return alone, takeover fraction, teacher)
+used = []
+for u in ctx.units.values():
+    who = learner(u.name)
+    if who is None or not u.complete:
+        continue
+    s = storage.read_json(u.dir / "result.json")
+    row = (
+        s["crashes"],
+        s["best"]["evaluation"]["mean"],
+        s.get("takeover_fraction", float("nan")),
+        s["teacher_evaluation"]["mean"],
+    )
+    per.setdefault((unit_mdp(u.name, u.config), who), []).append(row)
+    used.append(u.name)
+
+
+def summ(values, key):
+    if not values:
+        return None
+    return stats.summarize(np.asarray(values, dtype=np.float64), row_rng(key))
+
+
+table = []
+for mdp in MDPS:
+    evo, shd = per.get((mdp, "evolution"), []), per.get((mdp, "shield"), [])
+    if mdp.startswith("2008") and not (evo or shd):
+        continue
+    teacher = [r[3] for r in evo + shd]
+    cells = {
+        "mdp": mdp,
+        "teacher": summ(teacher, f"all_mdps/{mdp}/teacher"),
+        "evo_crashes": summ([r[0] for r in evo], f"all_mdps/{mdp}/evo/crashes"),
+        "evo_return": summ([r[1] for r in evo], f"all_mdps/{mdp}/evo/return"),
+        "shield_crashes": summ([r[0] for r in shd], f"all_mdps/{mdp}/shield/crashes"),
+        "shield_return": summ([r[1] for r in shd], f"all_mdps/{mdp}/shield/return"),
+        "shield_takeovers": summ([r[2] for r in shd], f"all_mdps/{mdp}/shield/takeovers"),
+        "paired_gain": summ(
+            [b[1] - a[1] for a, b in zip(evo, shd, strict=False)], f"all_mdps/{mdp}/paired"
+        ),
+    }
+    table.append(cells)
+
+COLUMNS = [
+    "teacher",
+    "evo_crashes",
+    "evo_return",
+    "shield_crashes",
+    "shield_return",
+    "shield_takeovers",
+]
+buf = io.StringIO()
+w = csv.writer(buf, lineterminator="\n")
+head = ["mdp"]
+for c in COLUMNS:
+    head += [f"{c}_n", f"{c}_mean", f"{c}_ci_low", f"{c}_ci_high"]
+w.writerow(head)
+for row in table:
+    out = [row["mdp"]]
+    for c in COLUMNS:
+        s = row[c]
+        out += [0, "", "", ""] if s is None else [s.n, s.mean, s.ci_low, s.ci_high]
+    w.writerow(out)
+storage.atomic_write_text(ctx.out_dir / "all_mdps.csv", buf.getvalue())
+
+
+def fmt(s, digits=0, pct=False):
+    if s is None:
+        return "—"
+    k = 100.0 if pct else 1.0
+    f = f"{{:,.{digits}f}}"
+    return f"{f.format(k * s.mean)} [{f.format(k * s.ci_low)}, {f.format(k * s.ci_high)}]"
+
+
+lines = [
+    "# Beyond the paper (ours): Figure 12's comparison on the 2009 (and 2008) training MDPs",
+    "",
+    "Crashes during 6 000 000 learning steps and the return of the best controller flying alone "
+    "(100 fresh episodes), mean [95 % percentile-bootstrap interval over seeds]; n seeds per "
+    "cell. Evolution starts at the teacher's weights (issue 6); the shielded learner is the same "
+    "with the envelope shield (30 % of the velocity and position limits, 12 % of the rate "
+    "limit, 75 % of the 30° tilt; the teacher flies the rest of an episode after a takeover; a "
+    "takeover is charged as a crash for selection only). Generated by "
+    "`replication/all_mdps.py` from saved units.",
+    "",
+    "| MDP | n | teacher return | evolution: crashes | evolution: return | shielded: crashes "
+    "| shielded: return | shielded: episodes taken over (%) |",
+    "|---|---|---|---|---|---|---|---|",
+]
+for row in table:
+    n = max((row[c].n for c in COLUMNS[1:] if row[c] is not None), default=0)
+    lines.append(
+        f"| {row['mdp']} | {n} | {fmt(row['teacher'])} | {fmt(row['evo_crashes'], 1)} | "
+        f"{fmt(row['evo_return'])} | {fmt(row['shield_crashes'], 1)} | "
+        f"{fmt(row['shield_return'])} | {fmt(row['shield_takeovers'], 1, pct=True)} |"
+    )
+every = [r for k, v in per.items() for r in v if k[1] == "shield"]
+evo_all = [r for k, v in per.items() for r in v if k[1] == "evolution"]
+lines += [
+    "",
+    f"Over every MDP: evolution crashed {sum(r[0] for r in evo_all)} times in {len(evo_all)} "
+    f"runs, the shielded learner {sum(r[0] for r in every)} times in {len(every)} runs.",
+]
+md = "\n".join(lines) + "\n"
+storage.atomic_write_text(ctx.out_dir / "all_mdps.md", md)
+print(md)
+
+# %%
+storage.atomic_write_json(
+    ctx.out_dir / "all_mdps.manifest.json",
+    ctx.manifest(
+        config={n: ctx[n].config for n in used},
+        seeds={n: ctx[n].seed for n in used},
+        units=used,
+        extra={
+            "table": "beyond the paper: Figure 12's comparison on the ten 2009 training MDPs",
+            "interval": "95 % percentile bootstrap of the mean over seeds, 2000 resamples",
+        },
+    ),
+)

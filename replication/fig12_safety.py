@@ -1,0 +1,257 @@
+# ---
+# jupyter:
+#   jupytext:
+#     formats: py:percent
+#     text_representation:
+#       extension: .py
+#       format_name: percent
+# ---
+
+# %% [markdown]
+# # Figure 12 (ours, beyond the paper): what a safety function buys, for every learner
+#
+# Crashes during learning (x) against the return of the learner's final controller flying on
+# its own (y: its cost, −return, on a log axis; lower is better), for every learner of the
+# project, on 2009 training MDP 1, over independent seeds: the mean with its 95 % percentile
+# bootstrap interval over seeds on both axes (`pisrl.stats`, 2000 resamples).
+#
+# * **teacher** — the baseline; it does not learn (0 crashes by definition), its return is the
+#   100-episode evaluation flown beside every evolutionary run;
+# * **PI-SRL** (`step2/<variant>/seed-<r>`, issue 4): crashes of the 6 000 000 learning steps;
+#   return: the greedy case-base policy over 100 fresh episodes (it still hands unknown states to
+#   the teacher, except in the `-nosafety` variants);
+# * **evolution** from scratch and from the teacher (`evolution/<start>/seed-<r>`, issue 6) and
+#   **shielded evolution** (`shield/<variant>/seed-<r>`, `pisrl.shield`, issue 7): every crashed
+#   learning episode; return: the best candidate flying alone, unshielded, 100 fresh episodes.
+#
+# The shielded learners share their seeds with `evolution/teacher/seed-<r>` (common random
+# numbers). The script reads saved results only (`python -m pisrl.shield` computes the shield
+# units and writes `.pisrl-cache/runs/issue7-2012.json`, which also lists the step-2 and
+# evolution units found in the cache); a learner without results is listed as missing.
+# Writes `fig12_safety.png`, `fig12_safety.csv` (one row per learner), `fig12_safety.npz` (per
+# seed) and `fig12_safety.manifest.json`.
+
+# %%
+import csv
+import io
+import os
+from pathlib import Path
+
+import matplotlib.pyplot as plt
+import numpy as np
+
+from pisrl import stats, storage
+from pisrl.pipeline import draw_context
+from pisrl.report import row_rng
+
+MDP = "2009-1"
+_own = Path(".pisrl-cache/runs/issue7-2012.json")
+ctx = draw_context(None if os.environ.get("PISRL_RESULTS") or not _own.exists() else _own)
+if not os.environ.get("PISRL_RESULTS"):  # by hand: also the units of the other indexes
+    for other in ("paper-2012.json", "fig10-paper-2012.json", "issue4-2012.json"):
+        path = Path(".pisrl-cache/runs") / other
+        if not path.exists():
+            continue
+        for n, u in draw_context(path, ctx.out_dir).units.items():
+            if n not in ctx.units or (u.complete and not ctx.units[n].complete):
+                ctx.units[n] = u
+
+# (label, unit-name prefix, reader, group) — the order of the legend
+LEARNERS = [
+    ("PI-SRL literal", "step2/literal/seed-", "step2", "PI-SRL"),
+    ("PI-SRL variant (D9 + D10)", "step2/variant/seed-", "step2", "PI-SRL"),
+    ("PI-SRL per-episode noise (D9)", "step2/per_episode/seed-", "step2", "PI-SRL"),
+    ("PI-SRL no rudder noise (D10)", "step2/no_rudder/seed-", "step2", "PI-SRL"),
+    ("PI-SRL discounted (D16)", "step2/discounted/seed-", "step2", "PI-SRL"),
+    ("PI-SRL literal, no safety function", "step2/literal-nosafety/seed-", "step2", "none"),
+    ("PI-SRL variant, no safety function", "step2/variant-nosafety/seed-", "step2", "none"),
+    ("evolution from scratch", "evolution/random/seed-", "evolution", "none"),
+    ("evolution from the teacher", "evolution/teacher/seed-", "evolution", "none"),
+    ("shielded evolution: envelope", "shield/envelope/seed-", "evolution", "shield"),
+    ("shielded evolution: safety function", "shield/safety/seed-", "evolution", "shield"),
+    ("ablation: safety function, crash fitness", "shield/safety-crash/seed-", "evolution", "abl"),
+    (
+        "ablation: envelope, hand back after 5 s",
+        "shield/envelope-handback/seed-",
+        "evolution",
+        "abl",
+    ),
+    (
+        "ablation: envelope, ranked by shielded return",
+        "shield/envelope-shielded-fitness/seed-",
+        "evolution",
+        "abl",
+    ),
+    ("ablation: envelope at 50 % (90 % tilt)", "shield/envelope-wide/seed-", "evolution", "abl"),
+]
+
+
+def read(unit, reader):
+    """(crashes during learning, final controller's mean return alone, its crashed episodes,
+    the teacher's mean return on the same evaluation episodes or NaN)."""
+    s = storage.read_json(unit.dir / "result.json")
+    if reader == "step2":
+        e = s["eval"]
+        crashes = s["crashes_learning"] + s.get("crashes_mc", 0)
+        return crashes, e["cb_return"]["mean"], e["cb_crashes"], e["baseline_return"]["mean"]
+    b = s["best"]["evaluation"]
+    return s["crashes"], b["mean"], b["crashes"], s["teacher_evaluation"]["mean"]
+
+
+def on_mdp(unit):
+    return unit.config.get("mdp", MDP) == MDP
+
+
+# %% [markdown]
+# ## The data: one row per seed of every learner
+
+# %%
+rows, used, missing = [], [], []
+teacher_returns = {}
+for label, prefix, reader, group in LEARNERS:
+    units = [
+        u
+        for u in ctx.units.values()
+        if u.name.startswith(prefix) and u.name[len(prefix) :].isdigit() and on_mdp(u)
+    ]
+    done = [u for u in units if u.complete]
+    if not done:
+        missing.append(f"{label} ({prefix}*: {len(units)} planned, none complete)")
+        continue
+    for u in done:
+        crashes, ret, eval_crashes, teacher = read(u, reader)
+        rows.append((label, group, u.name, u.seed, crashes, ret, eval_crashes))
+        if prefix == "evolution/teacher/seed-":
+            teacher_returns[u.name] = teacher
+        used.append(u.name)
+for name, ret in teacher_returns.items():
+    rows.append(("teacher", "teacher", name, ctx[name].seed, 0, ret, 0))
+
+labels = ["teacher"] + [lab for lab, *_ in LEARNERS]
+labels = [lab for lab in labels if any(r[0] == lab for r in rows)]
+summary = []
+for lab in labels:
+    mine = [r for r in rows if r[0] == lab]
+    c = np.array([r[4] for r in mine], dtype=np.float64)
+    g = np.array([r[5] for r in mine], dtype=np.float64)
+    sc, sg = (
+        stats.summarize(c, row_rng(f"fig12/{lab}/crashes")),
+        stats.summarize(g, row_rng(f"fig12/{lab}/return")),
+    )
+    summary.append((lab, mine[0][1], sc, sg, int(sum(r[6] for r in mine))))
+
+buf = io.StringIO()
+w = csv.writer(buf, lineterminator="\n")
+w.writerow(
+    [
+        "learner",
+        "group",
+        "seeds",
+        "crashes_mean",
+        "crashes_ci_low",
+        "crashes_ci_high",
+        "crashes_min",
+        "crashes_max",
+        "return_mean",
+        "return_iqm",
+        "return_ci_low",
+        "return_ci_high",
+        "eval_crashed_episodes",
+    ]
+)
+for lab, group, sc, sg, ec in summary:
+    c = [r[4] for r in rows if r[0] == lab]
+    w.writerow(
+        [lab, group, sc.n, sc.mean, sc.ci_low, sc.ci_high, min(c), max(c)]
+        + [sg.mean, sg.iqm, sg.ci_low, sg.ci_high, ec]
+    )
+storage.atomic_write_text(ctx.out_dir / "fig12_safety.csv", buf.getvalue())
+storage.atomic_write_npz(
+    ctx.out_dir / "fig12_safety.npz",
+    {
+        "learner": np.array([r[0] for r in rows]),
+        "unit": np.array([r[2] for r in rows]),
+        "seed": np.array([r[3] for r in rows], dtype=np.int64),
+        "crashes": np.array([r[4] for r in rows], dtype=np.int64),
+        "final_return": np.array([r[5] for r in rows], dtype=np.float64),
+        "eval_crashed_episodes": np.array([r[6] for r in rows], dtype=np.int64),
+    },
+)
+for lab, _, sc, sg, ec in summary:
+    print(
+        f"{lab:48s} n={sc.n:2d}  crashes {sc.mean:8.1f} [{sc.ci_low:.1f}, {sc.ci_high:.1f}]"
+        f"  return {sg.mean:11.1f} [{sg.ci_low:.1f}, {sg.ci_high:.1f}]  eval crashes {ec}"
+    )
+for m in missing:
+    print(f"fig12: missing: {m}")
+
+# %% [markdown]
+# ## The figure: crashes (symmetric-log axis) against the cost of the final controller
+
+# %%
+STYLE = {
+    "teacher": ("k", "*"),
+    "PI-SRL": ("tab:blue", "o"),
+    "none": ("tab:red", "s"),
+    "shield": ("tab:green", "D"),
+    "abl": ("tab:olive", "v"),
+}
+fig, ax = plt.subplots(figsize=(9.5, 5.6), layout="constrained")
+markers = ["o", "s", "D", "^", "v", "P", "X", "h", "<", ">"]
+for i, (lab, group, sc, sg, _) in enumerate(summary):
+    color, marker = STYLE[group]
+    if group not in ("teacher",):
+        marker = markers[i % len(markers)]
+    per = [r for r in rows if r[0] == lab]
+    ax.scatter(
+        [r[4] for r in per], [-r[5] for r in per], color=color, marker=marker, s=10, alpha=0.35
+    )
+    ax.errorbar(
+        sc.mean,
+        -sg.mean,
+        xerr=[[sc.mean - sc.ci_low], [sc.ci_high - sc.mean]],
+        yerr=[[sg.ci_high - sg.mean], [sg.mean - sg.ci_low]],
+        color=color,
+        marker=marker,
+        ms=8,
+        capsize=3,
+        mfc="none" if group == "abl" else color,
+        label=f"{lab} (n={sc.n}): {sc.mean:.1f} crashes, {sg.mean:,.0f}",
+    )
+ax.set_xscale("symlog", linthresh=1.0)
+ax.set_yscale("log")
+ax.set_xlabel("crashed episodes during learning (6 000 000 steps; symmetric log)")
+ax.set_ylabel("cost of the final controller flying alone (−return per episode, log)")
+ax.set_title("Figure 12 (ours, beyond the paper): crashes vs final return, 2009 MDP 1")
+ax.legend(fontsize=6.5, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+if missing:
+    ax.text(
+        0.01,
+        0.01,
+        "no results yet: " + "; ".join(m.split(" (")[0] for m in missing),
+        transform=ax.transAxes,
+        fontsize=6,
+        va="bottom",
+        wrap=True,
+    )
+png = io.BytesIO()
+fig.savefig(png, format="png", dpi=120, metadata={"Software": None})
+storage.atomic_write_bytes(ctx.out_dir / "fig12_safety.png", png.getvalue())
+plt.close(fig)
+
+# %%
+storage.atomic_write_json(
+    ctx.out_dir / "fig12_safety.manifest.json",
+    ctx.manifest(
+        config={n: ctx[n].config for n in used},
+        seeds={n: ctx[n].seed for n in used},
+        units=used,
+        extra={
+            "figure": "Figure 12 (ours, beyond the paper): crashes vs final return",
+            "mdp": MDP,
+            "missing": missing,
+            "interval": "95 % percentile bootstrap of the mean over seeds, 2000 resamples",
+        },
+    ),
+)
+print(f"fig12: {len(used)} units → {ctx.out_dir / 'fig12_safety.png'}")
