@@ -656,7 +656,40 @@ def rows_beyond(ctx: DrawContext) -> list[Row]:
             summarize_row(r, [e["cb_return"]["mean"] / e["baseline_return"]["mean"] for e in ev])
             r.verdict, r.reason = "—", "not in the paper"
             rows.append(r)
-    for group, units in _groups(ctx, "evolution").items():
+    for group, units in _groups(ctx, "step2").items():
+        r = Row(
+            f"beyond.step2.{group}.crashes",
+            "beyond",
+            f"PI-SRL ({group}): crashed episodes during learning (Monte Carlo episodes included)",
+            "—",
+            n_of="seeds",
+            fmt="{:.3g}",
+        )
+        summarize_row(r, [learning_crashes(_curve(u.dir)) for u in units])
+        r.verdict, r.reason = "—", "not in the paper (the -nosafety groups: D11's ablation)"
+        rows.append(r)
+    for kind in ("evolution", "shield"):
+        rows += _rows_policy_search(ctx, kind)
+    return rows
+
+
+def _rows_policy_search(ctx: DrawContext, kind: str) -> list[Row]:
+    """Crashes during learning and the best controller's cost, per group of a policy-search kind
+    (``shield``: ours, the teacher as a shield around evolution — Figure 12)."""
+    rows = []
+    label = "evolutionary" if kind == "evolution" else "shielded evolution (ours)"
+    for group, units in _groups(ctx, kind).items():
+        r = Row(
+            f"beyond.{kind}.{group}.crashes",
+            "beyond",
+            f"{label} ({group}): crashed episodes during learning",
+            "—",
+            n_of="seeds",
+            fmt="{:.3g}",
+        )
+        summarize_row(r, [learning_crashes(_curve(u.dir)) for u in units])
+        r.verdict, r.reason = "—", "not in the paper"
+        rows.append(r)
         results = [storage.read_json(u.dir / "result.json") for u in units]
         try:
             ratios = [
@@ -666,10 +699,10 @@ def rows_beyond(ctx: DrawContext) -> list[Row]:
         except (KeyError, TypeError, ZeroDivisionError):
             continue
         r = Row(
-            f"beyond.evolution.{group}.best_over_teacher",
+            f"beyond.{kind}.{group}.best_over_teacher",
             "beyond",
-            f"evolutionary ({group}): best controller's cost over the teacher's on the same "
-            "fresh episodes (< 1: better than the teacher)",
+            f"{label} ({group}): best controller's cost, flying alone, over the teacher's on "
+            "the same fresh episodes (< 1: better than the teacher)",
             "—",
             n_of="seeds",
             fmt="{:.3f}",
