@@ -57,7 +57,7 @@ def computed(tmp_path_factory):
     "args, message",
     [
         (["--profile", "huge"], "unknown profile 'huge'"),
-        (["--figures", "7,12"], "unknown figure 12"),
+        (["--figures", "7,13"], "unknown figure 13"),
         (["--figures", ""], "unknown figure"),
         (["--jobs", "0"], "must be a positive integer"),
         (["--jobs", "-3"], "must be a positive integer"),
