@@ -74,6 +74,8 @@ class Profile:
     step2_variants: tuple[str, ...] = ("literal", "variant", "literal-nosafety", "variant-nosafety")
     """named step-2 configurations (:func:`pisrl.improvement.variant`): Fig. 10 draws the first
     two; the ``-nosafety`` ones are the safety ablation of the table"""
+    step2_seeds: int | None = None
+    """replicates of the step-2 learners (None: ``seeds``); one step-2 run costs 1–3 minutes"""
     ablation_seeds: int = 3
     """replicates of the ablations (step 2 without the safety function, the shield variants
     other than the envelope): they only have to show a gap of orders of magnitude"""
@@ -95,12 +97,16 @@ PROFILES = {
     "paper": Profile(
         name="paper",
         description="the paper's scale: 100-episode evaluations, 6 000 000-step learning runs, "
-        "10 seeds per learner (the first 2 drawn in Fig. 10)",
+        "10 seeds per learner but 4 for PI-SRL's step 2 (the first 2 drawn in Fig. 10), 2 per "
+        "ablation and 1 per other MDP: what fits in well under an hour on two cores",
         eval_episodes=100,
         baseline_mdps=ALL_MDPS,
         seeds=10,
         curve_runs=2,
         budget_steps=6_000_000,
+        step2_seeds=4,
+        ablation_seeds=2,
+        mdp_seeds=1,
         step1={"eval_episodes": 100},
         step2={"budget_steps": 6_000_000, "eval_episodes": 100},
         evolution={"budget_steps": 6_000_000, "eval_episodes": 100, "final_episodes": 100},
@@ -237,7 +243,8 @@ def plan_units(profile: Profile, root_seed: int) -> list[Unit]:
         from pisrl import improvement
 
         base = improvement.ImprovementConfig(**p.step2)
-        for r in range(p.seeds):  # replicates outer: the first seeds of every variant come first
+        step2_seeds = p.seeds if p.step2_seeds is None else p.step2_seeds
+        for r in range(step2_seeds):  # replicates outer: the first seeds of every variant first
             for v in p.step2_variants:
                 if v.endswith("-nosafety") and r >= p.ablation_seeds:
                     continue
