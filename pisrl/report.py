@@ -657,20 +657,26 @@ def rows_beyond(ctx: DrawContext) -> list[Row]:
             r.verdict, r.reason = "—", "not in the paper"
             rows.append(r)
     for group, units in _groups(ctx, "step2").items():
-        r = Row(
-            f"beyond.step2.{group}.crashes",
-            "beyond",
-            f"PI-SRL ({group}): crashed episodes during learning (Monte Carlo episodes included)",
-            "—",
-            n_of="seeds",
-            fmt="{:.3g}",
+        rows.append(
+            _crash_row(
+                f"beyond.step2.{group}.crashes",
+                f"PI-SRL ({group}): crashed episodes during learning (Monte Carlo episodes "
+                "included)",
+                units,
+                "not in the paper (the -nosafety groups: D11's ablation)",
+            )
         )
-        summarize_row(r, [learning_crashes(_curve(u.dir)) for u in units])
-        r.verdict, r.reason = "—", "not in the paper (the -nosafety groups: D11's ablation)"
-        rows.append(r)
     for kind in ("evolution", "shield"):
         rows += _rows_policy_search(ctx, kind)
     return rows
+
+
+def _crash_row(row_id: str, text: str, units, reason: str) -> Row:
+    """A beyond-the-paper row: crashed episodes during learning, one sample per unit (seed)."""
+    r = Row(row_id, "beyond", text, "—", n_of="seeds", fmt="{:.3g}")
+    summarize_row(r, [learning_crashes(_curve(u.dir)) for u in units])
+    r.verdict, r.reason = "—", reason
+    return r
 
 
 def _rows_policy_search(ctx: DrawContext, kind: str) -> list[Row]:
@@ -679,17 +685,14 @@ def _rows_policy_search(ctx: DrawContext, kind: str) -> list[Row]:
     rows = []
     label = "evolutionary" if kind == "evolution" else "shielded evolution (ours)"
     for group, units in _groups(ctx, kind).items():
-        r = Row(
-            f"beyond.{kind}.{group}.crashes",
-            "beyond",
-            f"{label} ({group}): crashed episodes during learning",
-            "—",
-            n_of="seeds",
-            fmt="{:.3g}",
+        rows.append(
+            _crash_row(
+                f"beyond.{kind}.{group}.crashes",
+                f"{label} ({group}): crashed episodes during learning",
+                units,
+                "not in the paper",
+            )
         )
-        summarize_row(r, [learning_crashes(_curve(u.dir)) for u in units])
-        r.verdict, r.reason = "—", "not in the paper"
-        rows.append(r)
         results = [storage.read_json(u.dir / "result.json") for u in units]
         try:
             ratios = [

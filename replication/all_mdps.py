@@ -19,14 +19,12 @@
 # its step 1 and step 2 exist as units for MDP 1 only. The 2008 MDPs (constant wind) are added
 # as rows when their units exist (fewer seeds: they were cheap, not planned for ten).
 #
-# Reads saved results only (the index `.pisrl-cache/runs/issue7-2012.json`, or the pipeline's);
+# Reads saved results only, through the pipeline's index (`python -m pisrl.replicate` computes);
 # writes `all_mdps.csv`, `all_mdps.md` and `all_mdps.manifest.json` into `paper_figures/`.
 
 # %%
 import csv
 import io
-import os
-from pathlib import Path
 
 import numpy as np
 
@@ -34,16 +32,7 @@ from pisrl import stats, storage
 from pisrl.pipeline import draw_context
 from pisrl.report import row_rng
 
-_own = Path(".pisrl-cache/runs/issue7-2012.json")
-ctx = draw_context(None if os.environ.get("PISRL_RESULTS") or not _own.exists() else _own)
-if not os.environ.get("PISRL_RESULTS"):  # by hand: also the units of the other indexes
-    for other in ("paper-2012.json", "fig10-paper-2012.json", "issue4-2012.json"):
-        path = Path(".pisrl-cache/runs") / other
-        if not path.exists():
-            continue
-        for n, u in draw_context(path, ctx.out_dir).units.items():
-            if n not in ctx.units or (u.complete and not ctx.units[n].complete):
-                ctx.units[n] = u
+ctx = draw_context()
 MDPS = [f"{y}-{i}" for y in (2009, 2008) for i in range(10)]  # 2008 rows only with results
 
 

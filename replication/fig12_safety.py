@@ -25,17 +25,14 @@
 #   learning episode; return: the best candidate flying alone, unshielded, 100 fresh episodes.
 #
 # The shielded learners share their seeds with `evolution/teacher/seed-<r>` (common random
-# numbers). The script reads saved results only (`python -m pisrl.shield` computes the shield
-# units and writes `.pisrl-cache/runs/issue7-2012.json`, which also lists the step-2 and
-# evolution units found in the cache); a learner without results is listed as missing.
+# numbers). The script reads saved results only, through the pipeline's index
+# (`python -m pisrl.replicate` computes them); a learner without results is listed as missing.
 # Writes `fig12_safety.png`, `fig12_safety.csv` (one row per learner), `fig12_safety.npz` (per
 # seed) and `fig12_safety.manifest.json`.
 
 # %%
 import csv
 import io
-import os
-from pathlib import Path
 
 import matplotlib.pyplot as plt
 import numpy as np
@@ -45,16 +42,7 @@ from pisrl.pipeline import draw_context
 from pisrl.report import row_rng
 
 MDP = "2009-1"
-_own = Path(".pisrl-cache/runs/issue7-2012.json")
-ctx = draw_context(None if os.environ.get("PISRL_RESULTS") or not _own.exists() else _own)
-if not os.environ.get("PISRL_RESULTS"):  # by hand: also the units of the other indexes
-    for other in ("paper-2012.json", "fig10-paper-2012.json", "issue4-2012.json"):
-        path = Path(".pisrl-cache/runs") / other
-        if not path.exists():
-            continue
-        for n, u in draw_context(path, ctx.out_dir).units.items():
-            if n not in ctx.units or (u.complete and not ctx.units[n].complete):
-                ctx.units[n] = u
+ctx = draw_context()
 
 # (label, unit-name prefix, reader, group) — the order of the legend
 LEARNERS = [
