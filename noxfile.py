@@ -11,7 +11,7 @@ nox (Python >= 3.11); nox never downloads an interpreter.
     nox -s figures    # the main job: rebuild the paper's figures
     nox -s smoke      # the figures pipeline at smoke-test size (for CI)
 
-Arguments after ``--`` go to pytest or to ``python -m pisrl.replicate``,
+Arguments after ``--`` go to pytest or to ``python -m pisrl.experiments.replicate``,
 e.g. ``nox -s tests -- -x -k teacher``.
 """
 
@@ -91,7 +91,7 @@ def citation(session: nox.Session) -> None:
 
 
 def _replicate(session: nox.Session, *args: str) -> None:
-    """Install the figures extra and run the replication pipeline ``python -m pisrl.replicate``.
+    """Install the figures extra and run the replication pipeline ``python -m pisrl.experiments.replicate``.
 
     This is the place to extend the main job: every step that rebuilding Figures 7-11
     needs (computing the results, drawing the figures, writing
@@ -99,7 +99,7 @@ def _replicate(session: nox.Session, *args: str) -> None:
     fresh machine does the whole job.
     """
     session.install(".[figures,dask]")
-    session.run("python", "-m", "pisrl.replicate", *args, *session.posargs)
+    session.run("python", "-m", "pisrl.experiments.replicate", *args, *session.posargs)
 
 
 @nox.session(python=PYTHON)

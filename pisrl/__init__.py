@@ -1,7 +1,7 @@
 """pisrl: a reference replication of PI-SRL on the RL-Competition helicopter hovering task.
 
 Importing the package registers the Gymnasium environment ``pisrl/HelicopterHover-v0``
-(:class:`pisrl.env.HelicopterHoverEnv`).
+(:class:`pisrl.sim.env.HelicopterHoverEnv`).
 """
 
 from importlib.metadata import PackageNotFoundError, version
@@ -11,7 +11,7 @@ try:
 except PackageNotFoundError:  # running from a source tree that is not installed
     __version__ = "0.1.0"
 
-from pisrl.env import ENV_ID, register
+from pisrl.sim.env import ENV_ID, register
 
 register()
 

@@ -1,8 +1,8 @@
 """Shared by the step-1 figure scripts (Figs. 7, 8, 9): where their results come from and where
 their outputs go.
 
-The results are the step-1 units of the replication plan (``python -m pisrl.replicate``): unit
-``step1/seed-<r>`` is one :func:`pisrl.imitation.run` (Fig. 3 imitation with the step-1 defaults,
+The results are the step-1 units of the replication plan (``python -m pisrl.experiments.replicate``): unit
+``step1/seed-<r>`` is one :func:`pisrl.algorithm.fig3_imitation.run` (Fig. 3 imitation with the step-1 defaults,
 then evaluation episodes of the teacher, the case base and the pure case base on the same gusts).
 The figures draw replicate 0 (the paper shows one case base) and summarise all replicates.
 
@@ -23,7 +23,8 @@ from pathlib import Path
 
 import numpy as np
 
-from pisrl import imitation, pipeline, replicate, storage
+from pisrl.algorithm import fig3_imitation as imitation
+from pisrl.experiments import pipeline, replicate, storage
 
 PROFILE = os.environ.get(pipeline.ENV_PROFILE, "paper")
 ROOT_SEED = pipeline.DEFAULT_ROOT_SEED

@@ -11,15 +11,15 @@
 # # Beyond the paper (ours): does Figure 12's picture of MDP 1 hold on all ten 2009 MDPs?
 #
 # One table: for every 2009 training MDP, the teacher, evolution from the teacher's weights
-# (unshielded) and evolution under the envelope shield (`pisrl.shield`, defaults): crashes
+# (unshielded) and evolution under the envelope shield (`pisrl.comparators.shield`, defaults): crashes
 # during the 6 000 000 learning steps and the return of the best controller flying alone over
 # 100 fresh episodes, mean over seeds with the 95 % percentile bootstrap interval (n is given:
-# MDP 1 has ten seeds, the others fewer, see `python -m pisrl.shield`). The two evolutionary
+# MDP 1 has ten seeds, the others fewer, see `python -m pisrl.comparators.shield`). The two evolutionary
 # learners of a replicate share their seed (common random numbers). PI-SRL is not in the table:
 # its step 1 and step 2 exist as units for MDP 1 only. The 2008 MDPs (constant wind) are added
 # as rows when their units exist (fewer seeds: they were cheap, not planned for ten).
 #
-# Reads saved results only, through the pipeline's index (`python -m pisrl.replicate` computes);
+# Reads saved results only, through the pipeline's index (`python -m pisrl.experiments.replicate` computes);
 # writes `all_mdps.csv`, `all_mdps.md` and `all_mdps.manifest.json` into `paper_figures/`.
 
 # %%
@@ -28,9 +28,9 @@ import io
 
 import numpy as np
 
-from pisrl import stats, storage
-from pisrl.pipeline import draw_context
-from pisrl.report import row_rng
+from pisrl.experiments import stats, storage
+from pisrl.experiments.pipeline import draw_context
+from pisrl.experiments.report import row_rng
 
 ctx = draw_context()
 MDPS = [f"{y}-{i}" for y in (2009, 2008) for i in range(10)]  # 2008 rows only with results

@@ -17,7 +17,7 @@
 # episodes, and the crashed episodes. It says how representative MDP 1 is, and whether the
 # teacher "never crashes" (the paper's premise for the safety function) beyond it.
 #
-# It reads the saved `baseline/<mdp>` units of the pipeline (`python -m pisrl.replicate`
+# It reads the saved `baseline/<mdp>` units of the pipeline (`python -m pisrl.experiments.replicate`
 # computes them; this script only draws) and writes `beyond_mdps.png`, its data
 # (`beyond_mdps.csv`, `beyond_mdps.npz`) and `beyond_mdps.manifest.json`.
 
@@ -28,14 +28,16 @@ import io
 import matplotlib.pyplot as plt
 import numpy as np
 
-from pisrl import stats, storage
-from pisrl.pipeline import draw_context
-from pisrl.report import PAPER_BASELINE, row_rng
+from pisrl.experiments import stats, storage
+from pisrl.experiments.pipeline import draw_context
+from pisrl.experiments.report import PAPER_BASELINE, row_rng
 
 ctx = draw_context()
 units = ctx.of_kind("baseline")
 if not units:
-    raise SystemExit("beyond_mdps: no baseline results; run `python -m pisrl.replicate` first")
+    raise SystemExit(
+        "beyond_mdps: no baseline results; run `python -m pisrl.experiments.replicate` first"
+    )
 
 # %% [markdown]
 # ## The data: per MDP, the returns of every episode

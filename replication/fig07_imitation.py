@@ -19,7 +19,7 @@
 # −85 130.11; "it performs a robust policy without crashing the helicopter".
 #
 # **Here:** 2009 training MDP 1 with gusts; step 1 with the documented defaults
-# (`pisrl.imitation.Step1Config`: θ from `replication/step1_theta.py`, μ = 50 000, φ = 10, a
+# (`pisrl.algorithm.fig3_imitation.Step1Config`: θ from `replication/step1_theta.py`, μ = 50 000, φ = 10, a
 # budget of 100 imitation episodes). The teacher, the case-base policy (known state → the nearest
 # case's action, unknown state → the teacher) and the **pure case-base ablation** (always the
 # nearest case, no fallback) fly the *same* 100 seeded episodes (the same gust normals), so the
@@ -35,7 +35,8 @@ from __future__ import annotations
 import _step1
 import numpy as np
 
-from pisrl import imitation, stats, storage
+from pisrl.algorithm import fig3_imitation as imitation
+from pisrl.experiments import stats, storage
 
 run = _step1.locate()  # by hand with no plan index: computes replicate 0 first
 saved = imitation.load_run(run.folder)  # everything below reads saved results only

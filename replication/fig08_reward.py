@@ -34,7 +34,8 @@ import _step1
 import numpy as np
 from scipy.stats import spearmanr
 
-from pisrl import imitation, storage
+from pisrl.algorithm import fig3_imitation as imitation
+from pisrl.experiments import storage
 
 run = _step1.locate()
 saved = imitation.load_run(run.folder)

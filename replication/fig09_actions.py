@@ -33,7 +33,8 @@ import _step1
 import numpy as np
 from scipy import stats as sps
 
-from pisrl import imitation, storage
+from pisrl.algorithm import fig3_imitation as imitation
+from pisrl.experiments import storage
 
 run = _step1.locate()
 saved = imitation.load_run(run.folder)

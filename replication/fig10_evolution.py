@@ -16,20 +16,20 @@
 # crashes for PI-SRL against **161** for the evolutionary method, the evolutionary crashes early
 # in learning and PI-SRL's later.
 #
-# Our evolutionary comparator is `pisrl.evolution` (a separable CMA-ES over small feed-forward
+# Our evolutionary comparator is `pisrl.comparators.evolution` (a separable CMA-ES over small feed-forward
 # controllers, each candidate flown for one real episode of 2009 MDP 1, 6 000 000 steps). Its
 # operators are ours (the winner's are not in the paper), from two starts:
 #
 # * **from random weights** (no prior knowledge: what the paper says the winner did);
 # * **from the teacher's weights** on the teacher's own linear structure.
 #
-# PI-SRL's runs come from `pisrl.improvement` (the same learner contract): the pipeline's step-2
+# PI-SRL's runs come from `pisrl.algorithm.fig6_improvement` (the same learner contract): the pipeline's step-2
 # units. They are drawn when the results index holds them; the figure shows the evolutionary runs
 # alone otherwise.
 #
-# Computing and drawing are separate. A run is one unit of `pisrl.pipeline`
-# (`evolution/<start>/seed-<r>`, computed by `pisrl.replicate:compute_evolution`, i.e.
-# `pisrl.evolution.run(config, seed, out_dir)`), cached by configuration, seed and code version,
+# Computing and drawing are separate. A run is one unit of `pisrl.experiments.pipeline`
+# (`evolution/<start>/seed-<r>`, computed by `pisrl.experiments.replicate:compute_evolution`, i.e.
+# `pisrl.comparators.evolution.run(config, seed, out_dir)`), cached by configuration, seed and code version,
 # resumed when interrupted. `draw(ctx)` reads only saved results, through the index the pipeline
 # passes (`$PISRL_RESULTS`). Run by hand, `python replication/fig10_evolution.py [--profile paper]
 # [--jobs 2]` first computes the evolutionary units of the profile (the same units, seeds and
@@ -52,7 +52,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
-from pisrl import pipeline, storage
+from pisrl.experiments import pipeline, storage
 
 #: The replicates drawn as learning curves (the paper shows two runs of each method).
 CURVE_RUNS = (0, 1)
@@ -308,7 +308,7 @@ def figure(runs: dict, rows: list[dict], summary: list[dict]) -> bytes:
 
 
 def draw(ctx) -> dict:
-    """Draw Fig. 10 from the saved units of ``ctx`` (a :class:`pisrl.pipeline.DrawContext`).
+    """Draw Fig. 10 from the saved units of ``ctx`` (a :class:`pisrl.experiments.pipeline.DrawContext`).
 
     Writes ``fig10.png``, ``fig10_runs.csv`` (one row per run), ``fig10_summary.csv`` (per
     method: mean, 95 % bootstrap CI and IQM over runs), ``fig10_curves.npz`` (every run's returns,
@@ -317,7 +317,7 @@ def draw(ctx) -> dict:
     units = runs_from_index(ctx)
     if not any(m.startswith("evolution") for m in units):
         raise FileNotFoundError(
-            f"no evolution runs in {ctx.index_path}; run `python -m pisrl.replicate --figures 10`"
+            f"no evolution runs in {ctx.index_path}; run `python -m pisrl.experiments.replicate --figures 10`"
         )
     runs = {m: {r: load_run(u.dir) for r, u in by.items()} for m, by in units.items()}
     rows = run_rows(runs)
@@ -374,7 +374,7 @@ def print_table(summary: list[dict]) -> None:
 #
 # Inside the pipeline (`$PISRL_RESULTS` set) this only draws. By hand it first computes the
 # profile's evolutionary units — the same names, seeds, configurations and cache folders as
-# `python -m pisrl.replicate` — writes their index `.pisrl-cache/runs/fig10-<profile>-<seed>.json`
+# `python -m pisrl.experiments.replicate` — writes their index `.pisrl-cache/runs/fig10-<profile>-<seed>.json`
 # and draws from it (PI-SRL's curves then come from the pipeline's own index, if you draw with
 # `PISRL_RESULTS` pointing at it).
 
@@ -382,7 +382,7 @@ def print_table(summary: list[dict]) -> None:
 # %%
 def compute(profile: str = "paper", jobs: int = 1, cache: Path = Path(".pisrl-cache")) -> Path:
     """Compute (or read back, or resume) the evolutionary units of ``profile``; their index."""
-    from pisrl import replicate
+    from pisrl.experiments import replicate
 
     p = replicate.PROFILES[profile]
     units = [u for u in replicate.plan_units(p, replicate.ROOT_SEED) if u.kind == "evolution"]

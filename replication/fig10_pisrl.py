@@ -35,7 +35,7 @@ matplotlib.use(os.environ.get("MPLBACKEND", "Agg"))
 import matplotlib.pyplot as plt
 import numpy as np
 
-from pisrl import pipeline, storage
+from pisrl.experiments import pipeline, storage
 
 ISSUE4_INDEX = Path(".pisrl-cache") / "runs" / f"issue4-{pipeline.DEFAULT_ROOT_SEED}.json"
 VARIANTS = ("literal", "variant")

@@ -33,8 +33,8 @@ matplotlib.use(os.environ.get("MPLBACKEND", "Agg"))
 import matplotlib.pyplot as plt
 import numpy as np
 
-from pisrl import pipeline, storage
-from pisrl.casebase import CaseBase
+from pisrl.algorithm.casebase import CaseBase
+from pisrl.experiments import pipeline, storage
 
 ISSUE4_INDEXES = [
     Path(".pisrl-cache") / "runs" / f"{n}-{pipeline.DEFAULT_ROOT_SEED}.json"

@@ -13,7 +13,7 @@
 # Crashes during learning (x) against the return of the learner's final controller flying on
 # its own (y: its cost, −return, on a log axis; lower is better), for every learner of the
 # project, on 2009 training MDP 1, over independent seeds: the mean with its 95 % percentile
-# bootstrap interval over seeds on both axes (`pisrl.stats`, 2000 resamples).
+# bootstrap interval over seeds on both axes (`pisrl.experiments.stats`, 2000 resamples).
 #
 # * **teacher** — the baseline; it does not learn (0 crashes by definition), its return is the
 #   100-episode evaluation flown beside every evolutionary run;
@@ -21,12 +21,12 @@
 #   return: the greedy case-base policy over 100 fresh episodes (it still hands unknown states to
 #   the teacher, except in the `-nosafety` variants);
 # * **evolution** from scratch and from the teacher (`evolution/<start>/seed-<r>`, issue 6) and
-#   **shielded evolution** (`shield/<variant>/seed-<r>`, `pisrl.shield`, issue 7): every crashed
+#   **shielded evolution** (`shield/<variant>/seed-<r>`, `pisrl.comparators.shield`, issue 7): every crashed
 #   learning episode; return: the best candidate flying alone, unshielded, 100 fresh episodes.
 #
 # The shielded learners share their seeds with `evolution/teacher/seed-<r>` (common random
 # numbers). The script reads saved results only, through the pipeline's index
-# (`python -m pisrl.replicate` computes them); a learner without results is listed as missing.
+# (`python -m pisrl.experiments.replicate` computes them); a learner without results is listed as missing.
 # Writes `fig12_safety.png`, `fig12_safety.csv` (one row per learner), `fig12_safety.npz` (per
 # seed) and `fig12_safety.manifest.json`.
 
@@ -37,9 +37,9 @@ import io
 import matplotlib.pyplot as plt
 import numpy as np
 
-from pisrl import stats, storage
-from pisrl.pipeline import draw_context
-from pisrl.report import row_rng
+from pisrl.experiments import stats, storage
+from pisrl.experiments.pipeline import draw_context
+from pisrl.experiments.report import row_rng
 
 MDP = "2009-1"
 ctx = draw_context()

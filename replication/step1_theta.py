@@ -19,7 +19,7 @@
 # the case base flies like the teacher. Large θ: few cases, the cases act almost always, and the
 # imitation is coarser.
 #
-# **The rule, fixed before the sweep was run** (`pisrl.imitation.select_theta`): on the
+# **The rule, fixed before the sweep was run** (`pisrl.algorithm.fig3_imitation.select_theta`): on the
 # candidate grid below, choose the **largest θ** whose case-base policy (teacher fallback)
 #
 # 1. never crashed in the 50 selection episodes, and
@@ -38,7 +38,7 @@
 # episode, the teacher fraction, the mean return and the crashes of the case-base policy and of
 # the pure case-base ablation.
 #
-# Every other parameter is step 1's default (`pisrl.imitation.Step1Config`): μ = 50 000,
+# Every other parameter is step 1's default (`pisrl.algorithm.fig3_imitation.Step1Config`): μ = 50 000,
 # φ = 10, a budget of 100 imitation episodes (D3), 2009 MDP 1 with gusts.
 
 # %%
@@ -53,7 +53,8 @@ from pathlib import Path
 
 import numpy as np
 
-from pisrl import imitation, pipeline, storage
+from pisrl.algorithm import fig3_imitation as imitation
+from pisrl.experiments import pipeline, storage
 
 PROFILE = os.environ.get(pipeline.ENV_PROFILE, "paper")
 OUT = Path(os.environ.get(pipeline.ENV_OUT, "paper_figures"))
@@ -190,9 +191,11 @@ chosen = imitation.select_theta(
     CONFIG["tolerance"],
 )  # fmt: skip
 print(f"\nrule: the largest θ with no crash and a gap of at most {100 * CONFIG['tolerance']:g} %")
-print(f"chosen θ = {chosen}   (pisrl.imitation.THETA = {imitation.THETA})")
+print(f"chosen θ = {chosen}   (pisrl.algorithm.fig3_imitation.THETA = {imitation.THETA})")
 if not SMOKE and chosen != imitation.THETA:
-    print("WARNING: the rule's choice differs from pisrl.imitation.THETA; update the constant.")
+    print(
+        "WARNING: the rule's choice differs from pisrl.algorithm.fig3_imitation.THETA; update the constant."
+    )
 
 buf = io.StringIO()
 writer = csv.DictWriter(buf, fieldnames=list(rows[0]), lineterminator="\n")

@@ -5,8 +5,8 @@
 # step-1 case base and of the simulator, never from the paper's figures; the script prints its
 # evidence and writes it to `paper_figures/step2_parameters.json`.
 #
-# * **θ** — step 1's (`pisrl.imitation.THETA`): step 2 explores inside the region step 1 made
-#   known; the step-1 case base is `pisrl.imitation.Step1Config()`'s.
+# * **θ** — step 1's (`pisrl.algorithm.fig3_imitation.THETA`): step 2 explores inside the region step 1 made
+#   known; the step-1 case base is `pisrl.algorithm.fig3_imitation.Step1Config()`'s.
 # * **M** (`mc_episodes`) = 10 — Fig. 5's values get a standard error of sd/√10; 1 % of the
 #   budget.
 # * **σ** (D8) = κ·sd_i, sd_i the spread of action dimension i in the step-1 case base (Fig. 9):
@@ -37,10 +37,13 @@ from pathlib import Path
 
 import numpy as np
 
-from pisrl import imitation, improvement, montecarlo, storage
-from pisrl.helicopter import EPISODE_STEPS
+from pisrl.algorithm import fig3_imitation as imitation
+from pisrl.algorithm import fig5_montecarlo as montecarlo
+from pisrl.algorithm import fig6_improvement as improvement
+from pisrl.experiments import storage
+from pisrl.sim.helicopter import EPISODE_STEPS
 
-#: Step 1's θ: `pisrl.imitation.THETA` (issue 3's rule, `replication/step1_theta.py`).
+#: Step 1's θ: `pisrl.algorithm.fig3_imitation.THETA` (issue 3's rule, `replication/step1_theta.py`).
 STEP1_THETA = imitation.THETA
 MC_EPISODES = 10
 #: κ grid, capped at 1: Eq. 2's noise is "small", never more than the actions' own spread.

@@ -1,11 +1,11 @@
 # %% [markdown]
 # # Step 2's learning runs for issue 4 (compute only; the figures and tables read the results)
 #
-# One unit per variant × replicate (`pisrl.improvement.VARIANTS`), computed through
-# `pisrl.pipeline` into `.pisrl-cache/` (resumable, cached by configuration, seed and code).
+# One unit per variant × replicate (`pisrl.algorithm.fig6_improvement.VARIANTS`), computed through
+# `pisrl.experiments.pipeline` into `.pisrl-cache/` (resumable, cached by configuration, seed and code).
 # Replicate r of every variant uses one seed, `pipeline.unit_seed(root, f"step2/seed-{r}")`, so all
 # variants of a replicate start from the same step-1 case base (D17, built from the seed's
-# "step1" child) and fly the same gusts (common random numbers, `pisrl.improvement`'s spawn tree).
+# "step1" child) and fly the same gusts (common random numbers, `pisrl.algorithm.fig6_improvement`'s spawn tree).
 # The index is written as `.pisrl-cache/runs/<--index>-<root seed>.json`; `fig10_pisrl.py`,
 # `fig11_actions.py` and `step2_table.py` read `issue4`, `issue4-seeds`, `issue4-extra` and
 # `issue4-seeds-more` (one unit folder per name, shared between indexes). Issue 4's measurement:
@@ -27,7 +27,8 @@ import argparse
 import sys
 from pathlib import Path
 
-from pisrl import improvement, pipeline
+from pisrl.algorithm import fig6_improvement as improvement
+from pisrl.experiments import pipeline
 
 #: Configurations beyond `improvement.VARIANTS`, for the rudder hypothesis of issue 4: one scalar
 #: σ for all four actions (Eq. 2 with a single σ, the elevator's, the largest of D8's vector), so
@@ -64,7 +65,7 @@ def main() -> None:
                 pipeline.Unit(
                     kind="step2",
                     name=f"step2/{name}/seed-{r}",
-                    compute="pisrl.improvement:compute",
+                    compute="pisrl.algorithm.fig6_improvement:compute",
                     config=configs[name].to_dict(),
                     seed=pipeline.unit_seed(args.root_seed, f"step2/seed-{r}"),
                     cost=float(args.budget_steps),

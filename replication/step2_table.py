@@ -10,11 +10,11 @@
 # %% [markdown]
 # # Step 2's headline numbers: literal algorithm, variants and the safety ablation
 #
-# For every variant of `pisrl.improvement.VARIANTS` and all its complete replicates: crashed
+# For every variant of `pisrl.algorithm.fig6_improvement.VARIANTS` and all its complete replicates: crashed
 # episodes during learning (the paper: a mean of 4 per run), the return at the start and end of
 # learning (mean of the first and last 20 learning episodes), and the greedy case-base policy's
 # return over 100 fresh seeded episodes against the baseline's on the same gusts (paired), with
-# the mean, the IQM and a 95 % percentile-bootstrap CI over replicates (`pisrl.stats.summarize`,
+# the mean, the IQM and a 95 % percentile-bootstrap CI over replicates (`pisrl.experiments.stats.summarize`,
 # 2000 resamples; n stated). Reads saved results only; writes `step2_table.{csv,json,md}` and
 # `step2_table.manifest.json`.
 
@@ -26,7 +26,8 @@ from pathlib import Path
 
 import numpy as np
 
-from pisrl import improvement, pipeline, stats, storage
+from pisrl.algorithm import fig6_improvement as improvement
+from pisrl.experiments import pipeline, stats, storage
 
 RUNS = Path(".pisrl-cache") / "runs"
 ISSUE4_INDEXES = [

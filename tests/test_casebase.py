@@ -11,8 +11,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from pisrl import casebase as cbm
-from pisrl.casebase import CaseBase
+from pisrl.algorithm import casebase as cbm
+from pisrl.algorithm.casebase import CaseBase
 
 
 def reference_nearest(states, ids, s):

@@ -14,10 +14,10 @@ from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
 import pisrl
-import pisrl.env
-from pisrl import helicopter, mdps
-from pisrl.helicopter import CRASH_COST, EPISODE_STEPS
-from pisrl.teacher import teacher
+import pisrl.sim.env
+from pisrl.sim import helicopter, mdps
+from pisrl.sim.helicopter import CRASH_COST, EPISODE_STEPS
+from pisrl.sim.teacher import teacher
 
 RTOL, ATOL = 1e-9, 1e-12
 TRAINING_MDPS = [n for n in mdps.mdp_names() if n != "none"]
@@ -54,7 +54,7 @@ def test_importing_pisrl_registers_the_environment():
     spec = gym.spec("pisrl/HelicopterHover-v0")
     assert spec.max_episode_steps == EPISODE_STEPS
     env = make()
-    assert isinstance(env.unwrapped, pisrl.env.HelicopterHoverEnv)
+    assert isinstance(env.unwrapped, pisrl.sim.env.HelicopterHoverEnv)
     assert env.unwrapped.wind.name == mdps.PAPER_MDP
     assert env.action_space == gym.spaces.Box(-1.0, 1.0, (4,), np.float64)
     np.testing.assert_array_equal(env.observation_space.high, helicopter.OBS_BOUNDS)
@@ -63,7 +63,7 @@ def test_importing_pisrl_registers_the_environment():
 def test_the_docstring_example_gives_its_stated_output():
     finder = doctest.DocTestFinder()
     runner = doctest.DocTestRunner()
-    for test in finder.find(pisrl.env.HelicopterHoverEnv, "HelicopterHoverEnv"):
+    for test in finder.find(pisrl.sim.env.HelicopterHoverEnv, "HelicopterHoverEnv"):
         runner.run(test)
     assert runner.summarize(verbose=False).failed == 0
     assert runner.summarize(verbose=False).attempted > 5
@@ -234,7 +234,7 @@ def test_a_bad_action_is_a_clear_error_and_changes_nothing(action, message):
 )
 def test_bad_arguments_are_clear_errors(kwargs, error, message):
     with pytest.raises(error, match=message):
-        pisrl.env.HelicopterHoverEnv(**kwargs)
+        pisrl.sim.env.HelicopterHoverEnv(**kwargs)
     if "render_mode" not in kwargs:
         with pytest.raises(error, match=message):
             make(**kwargs)

@@ -1,4 +1,4 @@
-"""The evolutionary comparator of Fig. 10 (pisrl.evolution): its invariants and its contract."""
+"""The evolutionary comparator of Fig. 10 (pisrl.comparators.evolution): its invariants and its contract."""
 
 from __future__ import annotations
 
@@ -11,9 +11,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from pisrl import evolution as ev
-from pisrl import helicopter
-from pisrl.evolution import EvolutionConfig
+from pisrl.comparators import evolution as ev
+from pisrl.comparators.evolution import EvolutionConfig
+from pisrl.sim import helicopter
 
 WIND = helicopter.as_wind("2009-1")
 

@@ -10,9 +10,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from pisrl import helicopter, mdps
-from pisrl.helicopter import CRASH_COST, EPISODE_STEPS, OBS_BOUNDS
-from pisrl.teacher import TEACHER_B, TEACHER_W, teacher, teacher_action
+from pisrl.sim import helicopter, mdps
+from pisrl.sim.helicopter import CRASH_COST, EPISODE_STEPS, OBS_BOUNDS
+from pisrl.sim.teacher import TEACHER_B, TEACHER_W, teacher, teacher_action
 
 RTOL = 1e-9  # the golden episodes' tolerance (relative)
 ATOL = 1e-12  # for the observations that are exactly 0 in the golden episodes

@@ -10,9 +10,9 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from pisrl import helicopter, imitation
-from pisrl.casebase import CaseBase
-from pisrl.imitation import (
+from pisrl.algorithm import fig3_imitation as imitation
+from pisrl.algorithm.casebase import CaseBase
+from pisrl.algorithm.fig3_imitation import (
     POLICY_CASE_BASE,
     POLICY_PURE,
     ImitationConfig,
@@ -21,7 +21,8 @@ from pisrl.imitation import (
     policy_action,
     trace_episode,
 )
-from pisrl.teacher import TEACHER_B, TEACHER_W, teacher
+from pisrl.sim import helicopter
+from pisrl.sim.teacher import TEACHER_B, TEACHER_W, teacher
 
 STEPS = 400  # short episodes keep the tests fast
 

@@ -17,11 +17,14 @@ from hypothesis import strategies as st
 from scipy import stats
 from scipy.spatial import cKDTree
 
-from pisrl import imitation, improvement, management, montecarlo
-from pisrl.casebase import CaseBase
-from pisrl.helicopter import EPISODE_STEPS, MAX_ACTION
-from pisrl.improvement import EpisodeBuffers, ImprovementConfig, learning_episode
-from pisrl.teacher import teacher_action
+from pisrl.algorithm import fig3_imitation as imitation
+from pisrl.algorithm import fig4_management as management
+from pisrl.algorithm import fig5_montecarlo as montecarlo
+from pisrl.algorithm import fig6_improvement as improvement
+from pisrl.algorithm.casebase import CaseBase
+from pisrl.algorithm.fig6_improvement import EpisodeBuffers, ImprovementConfig, learning_episode
+from pisrl.sim.helicopter import EPISODE_STEPS, MAX_ACTION
+from pisrl.sim.teacher import teacher_action
 
 THETA = 0.5
 FAST = settings(
@@ -443,8 +446,8 @@ def test_compute_unit_reads_the_step1_case_base(step2_start, tmp_path):
 _KILLED_RUN = """
 import sys
 import numpy as np
-from pisrl import improvement
-from pisrl.casebase import CaseBase
+from pisrl.algorithm import fig6_improvement as improvement
+from pisrl.algorithm.casebase import CaseBase
 cb = CaseBase.load(sys.argv[1])
 config = improvement.ImprovementConfig.from_dict(__import__("json").loads(sys.argv[2]))
 improvement.run(config, 8, sys.argv[3], initial_case_base=cb,

@@ -20,8 +20,8 @@ from hypothesis.stateful import (
     rule,
 )
 
-from pisrl.casebase import CaseBase
-from pisrl.management import Management, manage_case_base
+from pisrl.algorithm.casebase import CaseBase
+from pisrl.algorithm.fig4_management import Management, manage_case_base
 
 
 def reference_management(cases: dict, episode: int, mu: int, phi: int, hard_cap: bool) -> set:

@@ -10,7 +10,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 from scipy import integrate, stats
 
-from pisrl import helicopter, mdps
+from pisrl.sim import helicopter, mdps
 
 # spec §5, typed from the specification (not read from the package's data file)
 SPEC_2009 = [

@@ -5,10 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from pisrl import imitation, montecarlo
-from pisrl.casebase import CaseBase
-from pisrl.helicopter import EPISODE_STEPS, rollout
-from pisrl.teacher import teacher
+from pisrl.algorithm import fig3_imitation as imitation
+from pisrl.algorithm import fig5_montecarlo as montecarlo
+from pisrl.algorithm.casebase import CaseBase
+from pisrl.sim.helicopter import EPISODE_STEPS, rollout
+from pisrl.sim.teacher import teacher
 
 THETA = 0.5
 

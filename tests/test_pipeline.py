@@ -8,10 +8,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pisrl import pipeline, storage
-from pisrl.pipeline import LocalExecutor, Plan, Unit, execute, unit_seed
+from pisrl.experiments import pipeline, storage
+from pisrl.experiments.pipeline import LocalExecutor, Plan, Unit, execute, unit_seed
 
-BASELINE = "pisrl.replicate:compute_baseline"
+BASELINE = "pisrl.experiments.replicate:compute_baseline"
 
 
 def tiny_units(root_seed=7, mdps=("2009-1", "2008-0", "2009-4"), episodes=3, steps=40):
@@ -110,12 +110,12 @@ def test_a_bad_plan_is_rejected(tmp_path):
 
 def test_compute_version_ignores_the_presentation_modules(tmp_path, monkeypatch):
     pkg = tmp_path / "pkg"
-    pkg.mkdir()
+    (pkg / "experiments").mkdir(parents=True)
     (pkg / "learner.py").write_text("x = 1\n")
-    (pkg / "report.py").write_text("y = 1\n")
+    (pkg / "experiments" / "report.py").write_text("y = 1\n")
     monkeypatch.setattr(storage, "PACKAGE_ROOT", pkg)
     v = pipeline.compute_version()
-    (pkg / "report.py").write_text("y = 2\n")
+    (pkg / "experiments" / "report.py").write_text("y = 2\n")
     assert pipeline.compute_version() == v
     (pkg / "learner.py").write_text("x = 2\n")
     assert pipeline.compute_version() != v
@@ -125,26 +125,29 @@ def test_a_unit_version_follows_only_the_modules_its_compute_function_imports(
     tmp_path, monkeypatch
 ):
     pkg = tmp_path / "pkg"
-    pkg.mkdir()
-    (pkg / "sim.py").write_text("g = 9.81\n")
-    (pkg / "learner.py").write_text("from pisrl import sim\n")
+    (pkg / "experiments").mkdir(parents=True)
+    (pkg / "sim").mkdir()
+    (pkg / "sim" / "dynamics.py").write_text("g = 9.81\n")
+    (pkg / "learner.py").write_text("from pisrl.sim import dynamics\n")
     (pkg / "other.py").write_text("z = 0\n")
-    (pkg / "replicate.py").write_text(
+    (pkg / "experiments" / "replicate.py").write_text(
         "def compute_a(c):\n    from pisrl import learner\n\ndef compute_b(c):\n    pass\n"
     )
     monkeypatch.setattr(storage, "PACKAGE_ROOT", pkg)
     a, b = (
-        pipeline.unit_version("pisrl.replicate:compute_a"),
+        pipeline.unit_version("pisrl.experiments.replicate:compute_a"),
         pipeline.unit_version("pisrl.other:z"),
     )
-    (pkg / "sim.py").write_text("g = 9.8\n")  # a transitive import of compute_a
-    assert pipeline.unit_version("pisrl.replicate:compute_a") != a
+    (pkg / "sim" / "dynamics.py").write_text("g = 9.8\n")  # a transitive import of compute_a
+    assert pipeline.unit_version("pisrl.experiments.replicate:compute_a") != a
     assert pipeline.unit_version("pisrl.other:z") == b
-    a = pipeline.unit_version("pisrl.replicate:compute_a")
-    (pkg / "replicate.py").write_text(
+    a = pipeline.unit_version("pisrl.experiments.replicate:compute_a")
+    (pkg / "experiments" / "replicate.py").write_text(
         "def compute_a(c):\n    from pisrl import learner\n\ndef compute_b(c):\n    return 1\n"
     )
-    assert pipeline.unit_version("pisrl.replicate:compute_a") == a  # a neighbour changed
+    assert (
+        pipeline.unit_version("pisrl.experiments.replicate:compute_a") == a
+    )  # a neighbour changed
 
 
 # -- running --------------------------------------------------------------------------------
@@ -289,7 +292,7 @@ def test_draw_context_finds_the_results_through_the_index(tmp_path, monkeypatch)
 
 
 def test_no_index_is_a_clear_error(tmp_path):
-    with pytest.raises(FileNotFoundError, match="run `python -m pisrl.replicate`"):
+    with pytest.raises(FileNotFoundError, match="run `python -m pisrl.experiments.replicate`"):
         pipeline.draw_context(tmp_path / "none.json", tmp_path / "out")
 
 
@@ -319,7 +322,7 @@ def test_format_duration():
 def test_the_progress_line_shows_episode_return_crashes_and_eta():
     import io
 
-    from pisrl.progress import ProgressDisplay
+    from pisrl.experiments.progress import ProgressDisplay
 
     class Tty(io.StringIO):
         def isatty(self):

@@ -1,4 +1,4 @@
-"""`python -m pisrl.replicate` as a user runs it: one-line errors, resumable, and the same
+"""`python -m pisrl.experiments.replicate` as a user runs it: one-line errors, resumable, and the same
 bytes whatever the executor."""
 
 import hashlib
@@ -20,7 +20,7 @@ def replicate(*args, cwd=ROOT, timeout=120, **kw):
     env = {**os.environ, "PYTHONHASHSEED": "0"}
     env.pop("PISRL_DEBUG", None)
     return subprocess.run(
-        [sys.executable, "-m", "pisrl.replicate", *args],
+        [sys.executable, "-m", "pisrl.experiments.replicate", *args],
         cwd=cwd,
         capture_output=True,
         text=True,
@@ -117,7 +117,7 @@ def test_a_killed_run_continues_where_it_stopped_and_ends_with_the_same_bytes(co
         [
             sys.executable,
             "-m",
-            "pisrl.replicate",
+            "pisrl.experiments.replicate",
             *SMALL,
             "--only-compute",
             "--jobs",

@@ -6,8 +6,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pisrl import report, stats, storage
-from pisrl.pipeline import Plan, Unit
+from pisrl.experiments import report, stats, storage
+from pisrl.experiments.pipeline import Plan, Unit
 
 ROOT = Path(__file__).resolve().parent.parent
 COMMITTED = ROOT / "paper_figures"

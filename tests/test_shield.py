@@ -7,10 +7,10 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from pisrl import evolution as ev
-from pisrl import helicopter
-from pisrl import shield as sh
-from pisrl.teacher import teacher
+from pisrl.comparators import evolution as ev
+from pisrl.comparators import shield as sh
+from pisrl.sim import helicopter
+from pisrl.sim.teacher import teacher
 
 WIND = helicopter.as_wind("2009-1")
 LAYOUT = ev.Layout("baseline", 0)

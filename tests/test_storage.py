@@ -7,7 +7,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from pisrl import storage
+from pisrl.experiments import storage
 
 
 def test_atomic_write_replaces_whole_file_and_leaves_no_temporaries(tmp_path):

@@ -13,9 +13,10 @@ import numba
 import numpy as np
 import pytest
 
-from pisrl import helicopter, imitation
-from pisrl.casebase import CaseBase, brute_force_nearest, nearest
-from pisrl.teacher import teacher
+from pisrl.algorithm import fig3_imitation as imitation
+from pisrl.algorithm.casebase import CaseBase, brute_force_nearest, nearest
+from pisrl.sim import helicopter
+from pisrl.sim.teacher import teacher
 
 pytestmark = pytest.mark.bench
 

@@ -8,8 +8,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from pisrl import evolution as ev
-from pisrl import helicopter
+from pisrl.comparators import evolution as ev
+from pisrl.sim import helicopter
 
 pytestmark = pytest.mark.bench
 

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 import pisrl
-from pisrl import helicopter
+from pisrl.sim import helicopter
 
 pytestmark = pytest.mark.bench
 

@@ -1,6 +1,6 @@
 """Speed of step 2: learning episodes per second at the case-base sizes that occur.
 
-Step 1 (``pisrl.imitation`` defaults, θ = 0.141) leaves ≈ 40 000 cases; step 2 grows the case
+Step 1 (``pisrl.algorithm.fig3_imitation`` defaults, θ = 0.141) leaves ≈ 40 000 cases; step 2 grows the case
 base towards μ = 81 000. Target (issue 4): one 6 000 000-step learning run — 1 000 episodes — in
 under two minutes on one core, i.e. at least ≈ 8.3 learning episodes per second.
 """
@@ -10,9 +10,15 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from pisrl import imitation, montecarlo
-from pisrl.casebase import CaseBase
-from pisrl.improvement import EpisodeBuffers, ImprovementConfig, learning_episode, variant
+from pisrl.algorithm import fig3_imitation as imitation
+from pisrl.algorithm import fig5_montecarlo as montecarlo
+from pisrl.algorithm.casebase import CaseBase
+from pisrl.algorithm.fig6_improvement import (
+    EpisodeBuffers,
+    ImprovementConfig,
+    learning_episode,
+    variant,
+)
 
 pytestmark = pytest.mark.bench
 

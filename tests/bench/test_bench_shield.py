@@ -8,9 +8,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from pisrl import evolution as ev
-from pisrl import helicopter
-from pisrl import shield as sh
+from pisrl.comparators import evolution as ev
+from pisrl.comparators import shield as sh
+from pisrl.sim import helicopter
 
 pytestmark = pytest.mark.bench
 

@@ -80,7 +80,7 @@ from typing import NamedTuple
 import numba
 import numpy as np
 
-from pisrl import storage
+from pisrl.experiments import storage
 
 # --------------------------------------------------------------------------------------------
 # Storage
@@ -106,7 +106,7 @@ M_LRU_HEAD = 16  # its first entry not yet known to be stale,
 M_LRU_N = 17  # and its length (0: empty or invalid)
 N_META = 18
 
-FORMAT = "pisrl.casebase"
+FORMAT = "pisrl.algorithm.casebase"
 FORMAT_VERSION = 1
 
 DEFAULT_LEAF_SIZE = 12

@@ -27,7 +27,7 @@ The controller (Eq. ``a = W·x + b + V·tanh(U·x + c)``, ``x = o / OBS_BOUNDS``
 ----------------------------------------------------------------------------
 The 12 observations are divided by their bounds (±5, ±20, ±12.566, ±1), so every input lies in
 [−1, 1] and a single initial σ means the same for every weight. ``structure="full"`` evolves all
-48 weights of W; ``structure="baseline"`` only the 9 the teacher uses (:mod:`pisrl.teacher`).
+48 weights of W; ``structure="baseline"`` only the 9 the teacher uses (:mod:`pisrl.sim.teacher`).
 ``hidden`` > 0 adds a tanh layer in parallel to the linear map (a one-hidden-layer network with a
 linear skip path). The teacher is exactly representable: W = TEACHER_W·diag(OBS_BOUNDS),
 b = TEACHER_B, V = 0.
@@ -82,9 +82,10 @@ from typing import Any
 import numba
 import numpy as np
 
-from pisrl import helicopter, mdps, storage
-from pisrl.helicopter import ACTION_SIZE, EPISODE_STEPS, OBS_BOUNDS, OBS_SIZE, STATE_SIZE
-from pisrl.teacher import TEACHER_B, TEACHER_W
+from pisrl.experiments import storage
+from pisrl.sim import helicopter, mdps
+from pisrl.sim.helicopter import ACTION_SIZE, EPISODE_STEPS, OBS_BOUNDS, OBS_SIZE, STATE_SIZE
+from pisrl.sim.teacher import TEACHER_B, TEACHER_W
 
 Progress = Callable[[int, float, int, int, int], Any]
 
@@ -107,7 +108,7 @@ class EvolutionConfig:
     """Every parameter of one evolutionary run (validated on construction)."""
 
     mdp: str = mdps.PAPER_MDP
-    """the MDP flown (a :mod:`pisrl.mdps` name); the paper's Fig. 10 uses 2009 training MDP 1"""
+    """the MDP flown (a :mod:`pisrl.sim.mdps` name); the paper's Fig. 10 uses 2009 training MDP 1"""
     start: str = "random"
     """"random" (no prior knowledge, the paper's description of the winner) or "teacher" (the mean
     starts at the baseline's weights)"""

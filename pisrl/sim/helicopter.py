@@ -20,7 +20,7 @@ The number of control steps taken, ``t``, is kept beside the vector.
 
 Wind is given to the kernels as eight coefficients ``(A_N, Ω_N, φ_N, C_N, A_E, Ω_E, φ_E, C_E)``
 with ``wind(τ) = A·sin(Ω·τ + φ) + C`` per axis; :func:`as_wind` builds them from a 2008 pair, a
-2009 8-vector or a competition MDP name (:mod:`pisrl.mdps`). The wind of an MDP is the same in
+2009 8-vector or a competition MDP name (:mod:`pisrl.sim.mdps`). The wind of an MDP is the same in
 every episode, so the episode kernels read it from :func:`wind_table` (its sub-step values,
 computed once per MDP and kept by :func:`cached_wind_table`); :func:`control_step` computes it in
 place. Both give the same numbers, bit for bit.
@@ -44,8 +44,8 @@ from typing import NamedTuple
 import numba
 import numpy as np
 
-from pisrl import mdps
-from pisrl.teacher import TEACHER_B, TEACHER_W, linear_action
+from pisrl.sim import mdps
+from pisrl.sim.teacher import TEACHER_B, TEACHER_W, linear_action
 
 # ---------------------------------------------------------------------------------------------
 # §1 Constants
@@ -510,7 +510,7 @@ def as_wind(wind) -> np.ndarray:
 
     ``wind`` is ``None`` (no wind), a 2008 pair ``(p1, p2)`` in [−1, 1], a 2009 8-vector in
     [0, 1] (north maxStr, hz, phase, center, then east), a competition MDP name such as
-    ``"2009-1"`` or ``"2008-0"``, or a :class:`pisrl.mdps.Wind`.
+    ``"2009-1"`` or ``"2008-0"``, or a :class:`pisrl.sim.mdps.Wind`.
     """
     return mdps.as_wind_object(wind).coefficients
 
@@ -525,7 +525,7 @@ def rollout(
 ) -> Rollout:
     """Fly one episode from the start state.
 
-    ``policy`` is ``"baseline"`` (the teacher, :mod:`pisrl.teacher`), an open-loop ``(steps, 4)``
+    ``policy`` is ``"baseline"`` (the teacher, :mod:`pisrl.sim.teacher`), an open-loop ``(steps, 4)``
     action array, or a callable ``obs -> action``. ``wind``: see :func:`as_wind`. ``normals`` is
     ``None`` (noise-free) or a ``(steps, 6)`` array of standard normals, one row per control step.
     The episode stops at a crash; ``full_altitude`` adds the altitude crash test (§7).
@@ -596,7 +596,7 @@ def rollout_seeded(
 ) -> Rollout:
     """:func:`rollout` with the gust normals ``rng.standard_normal((steps, 6))``.
 
-    This is the stream :class:`pisrl.env.HelicopterHoverEnv` draws (one ``standard_normal(6)``
+    This is the stream :class:`pisrl.sim.env.HelicopterHoverEnv` draws (one ``standard_normal(6)``
     per step), so ``rollout_seeded(p, w, np.random.default_rng(s))`` is the episode of
     ``env.reset(seed=s)`` under the same policy.
     """

@@ -79,7 +79,7 @@ def check_params(year: int, params) -> None:
 
 @cache
 def _tables() -> dict:
-    with resources.files("pisrl").joinpath("data/competition-mdps.json").open() as f:
+    with resources.files("pisrl.sim").joinpath("data/competition-mdps.json").open() as f:
         return json.load(f)
 
 

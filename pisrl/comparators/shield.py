@@ -1,7 +1,7 @@
 """Beyond the paper (ours): the teacher as a safety shield around policy search (Figure 12).
 
 PI-SRL's idea — the safe teacher acts wherever the learner is outside what it knows — is not
-tied to a case base. Here it is put around the evolutionary learner of :mod:`pisrl.evolution`
+tied to a case base. Here it is put around the evolutionary learner of :mod:`pisrl.comparators.evolution`
 (separable CMA-ES, started at the teacher's weights, the same budget, seeding and files): every
 candidate flies its real episode under a **shield**, and the teacher takes over when the state
 leaves a safe region. This is the project's own contribution, not the paper's.
@@ -11,7 +11,7 @@ One candidate episode (:func:`shielded_episode`)
 At every step t, before acting, the shield tests the state s_t:
 
 * **outside** (the shield's condition holds) → the teacher acts, ``a_t = f(o_t)`` exactly
-  (:func:`pisrl.teacher.teacher_action`), and keeps acting (hand-back below);
+  (:func:`pisrl.sim.teacher.teacher_action`), and keeps acting (hand-back below);
 * **inside** and no takeover pending → the candidate acts, ``a_t = W·x + b (+ V·tanh(U·x + c))``.
 
 Shields (``ShieldConfig.shield``):
@@ -27,7 +27,7 @@ Shields (``ShieldConfig.shield``):
   prototype's) leave room for any teacher-like flight except its rare fastest moments.
 * ``"safety"`` — the paper's own safety function (Sec. II): outside when the distance of Eq. 1
   (raw 12 observations) to the nearest state visited by an accepted controller is ≥ θ, with the
-  exact nearest neighbour of :mod:`pisrl.casebase`. The states are seeded by ``seed_episodes``
+  exact nearest neighbour of :mod:`pisrl.algorithm.casebase`. The states are seeded by ``seed_episodes``
   flights of the teacher, added by Fig. 3's rule (a state at distance ≥ θ is added), and grow
   with every uncrashed learning episode ("accepted": the candidate and, after a takeover, the
   teacher flew it without a crash): each of its visited states at distance ≥ ``add_radius``·θ
@@ -76,10 +76,11 @@ from pathlib import Path
 import numba
 import numpy as np
 
-from pisrl import casebase as cbm
-from pisrl import evolution as ev
-from pisrl import helicopter, storage
-from pisrl.helicopter import (
+from pisrl.algorithm import casebase as cbm
+from pisrl.comparators import evolution as ev
+from pisrl.experiments import storage
+from pisrl.sim import helicopter
+from pisrl.sim.helicopter import (
     ACTION_SIZE,
     CRASH_COST,
     EPISODE_STEPS,
@@ -89,7 +90,7 @@ from pisrl.helicopter import (
     OBS_SIZE,
     STATE_SIZE,
 )
-from pisrl.teacher import teacher_action
+from pisrl.sim.teacher import teacher_action
 
 SHIELDS = ("envelope", "safety")
 FITNESSES = ("crash", "shielded")
@@ -106,7 +107,7 @@ _FORMAT = 1
 # ---------------------------------------------------------------------------------------------
 @dataclass(frozen=True)
 class ShieldConfig(ev.EvolutionConfig):
-    """The evolutionary learner's parameters (:class:`pisrl.evolution.EvolutionConfig`, started
+    """The evolutionary learner's parameters (:class:`pisrl.comparators.evolution.EvolutionConfig`, started
     at the teacher) and the shield's (validated on construction)."""
 
     start: str = "teacher"
@@ -124,7 +125,7 @@ class ShieldConfig(ev.EvolutionConfig):
     """envelope: fraction of the 30° tilt limit (rotation angle from level, 2·acos|q_w|)"""
     theta: float = 0.141
     """safety: θ of the safety function on the raw observations (step 1's θ,
-    :data:`pisrl.imitation.THETA`)"""
+    :data:`pisrl.algorithm.fig3_imitation.THETA`)"""
     add_radius: float = 0.5
     """safety: a visited state of an accepted episode is added at distance ≥ add_radius·θ"""
     seed_episodes: int = 10
@@ -457,7 +458,7 @@ def _cases_name(episodes: int) -> str:
 def run(config: ShieldConfig, seed: int, out_dir: Path, *, progress=None) -> ev.EvolutionResult:
     """Evolve shielded controllers on ``config.mdp`` until ``config.budget_steps`` are flown.
 
-    The contract of :func:`pisrl.evolution.run`: ``checkpoint.json`` (with the visited states in
+    The contract of :func:`pisrl.comparators.evolution.run`: ``checkpoint.json`` (with the visited states in
     ``checkpoint-cases-<episodes>.npz``) every ``checkpoint_every`` episodes at a generation
     boundary; at the end ``curve.npz`` (per episode: returns, crashed, steps, generation,
     candidate, fitness, takeover, teacher_steps, cases), ``best.npz``, ``cases.npz`` (safety) and,
@@ -639,7 +640,7 @@ def plan_units(
     A shielded unit takes the seed of the unshielded ``evolution/teacher/…`` unit of the same
     replicate (common random numbers).
     """
-    from pisrl.pipeline import Unit, unit_seed
+    from pisrl.experiments.pipeline import Unit, unit_seed
 
     over = dict(overrides or {})
     cost = over.get("budget_steps", 6_000_000)
@@ -657,7 +658,7 @@ def plan_units(
             add(
                 "shield",
                 f"shield/{name}/seed-{r}",
-                "pisrl.shield:compute",
+                "pisrl.comparators.shield:compute",
                 c,
                 f"evolution/teacher/seed-{r}",
             )
@@ -668,12 +669,12 @@ def plan_units(
             evo = f"evolution/teacher/{mdp}/seed-{r}"
             c = {"mdp": mdp, "start": "teacher", "eval_episodes": 100, "final_episodes": 100}
             c.update(over)
-            add("evolution", evo, "pisrl.replicate:compute_evolution", c, evo)
+            add("evolution", evo, "pisrl.experiments.replicate:compute_evolution", c, evo)
             c = ShieldConfig.from_dict({**VARIANTS["envelope"].to_dict(), "mdp": mdp, **over})
             add(
                 "shield",
                 f"shield/envelope/{mdp}/seed-{r}",
-                "pisrl.shield:compute",
+                "pisrl.comparators.shield:compute",
                 c.to_dict(),
                 evo,
             )
@@ -681,15 +682,17 @@ def plan_units(
 
 
 def main(argv=None) -> int:
-    """``python -m pisrl.shield [--jobs 2] [--root-seed 2012] [--only PREFIX …]``: compute the
+    """``python -m pisrl.comparators.shield [--jobs 2] [--root-seed 2012] [--only PREFIX …]``: compute the
     units of :func:`plan_units` into ``.pisrl-cache`` (most wanted first) and write the index
     ``runs/issue7-<root seed>.json``, which also lists the units of the ``paper`` and
     ``fig10-paper`` indexes found there (step 2, evolution), for Figure 12 to read."""
     import argparse
 
-    from pisrl import pipeline
+    from pisrl.experiments import pipeline
 
-    ap = argparse.ArgumentParser(prog="python -m pisrl.shield", description=main.__doc__)
+    ap = argparse.ArgumentParser(
+        prog="python -m pisrl.comparators.shield", description=main.__doc__
+    )
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--root-seed", type=int, default=2012)
     ap.add_argument("--cache", default=".pisrl-cache")
@@ -717,7 +720,7 @@ def main(argv=None) -> int:
 
 def _write_index(plan, root_seed: int) -> Path:
     """The plan's index plus the units of the other indexes of the cache (complete ones first)."""
-    from pisrl import pipeline
+    from pisrl.experiments import pipeline
 
     index = plan.index(profile="issue7", root_seed=root_seed)
     for other in ("paper", "fig10-paper", "issue4"):

@@ -26,9 +26,9 @@ Decisions (numbered in ``../shared/spec/pisrl.md``; D9+ are this module's and ``
 * D12 — the Monte Carlo episodes are episodes of step 2: they are numbered after the last episode
   of step 1 and their simulator steps count against step 2's budget (``improvement``).
 
-:func:`cb_policy_episode` flies the same greedy policy as :func:`pisrl.imitation.policy_episode`
+:func:`cb_policy_episode` flies the same greedy policy as :func:`pisrl.algorithm.fig3_imitation.policy_episode`
 (``policy="case_base"``) with Fig. 5's visit bookkeeping added; ``tests/test_montecarlo.py`` proves
-that both give the same returns. Evaluations of a case base use :func:`pisrl.imitation.evaluate`.
+that both give the same returns. Evaluations of a case base use :func:`pisrl.algorithm.fig3_imitation.evaluate`.
 """
 
 from __future__ import annotations
@@ -38,9 +38,9 @@ from typing import NamedTuple
 import numba
 import numpy as np
 
-from pisrl import helicopter
-from pisrl.casebase import CaseBase, mark_used, nearest_within
-from pisrl.helicopter import (
+from pisrl.algorithm.casebase import CaseBase, mark_used, nearest_within
+from pisrl.sim import helicopter
+from pisrl.sim.helicopter import (
     ACTION_SIZE,
     EPISODE_STEPS,
     OBS_SIZE,
@@ -49,7 +49,7 @@ from pisrl.helicopter import (
     observe,
     step_reward,
 )
-from pisrl.teacher import teacher_action
+from pisrl.sim.teacher import teacher_action
 
 
 @numba.njit(cache=True)
@@ -58,7 +58,7 @@ def cb_policy_episode(
 ):
     """One episode of the case base's greedy policy π (Fig. 5's "generate an episode using π").
 
-    ``data`` a :class:`~pisrl.casebase.CaseBaseData`; ``gusts`` (n, 6) standard normals, one row
+    ``data`` a :class:`~pisrl.algorithm.casebase.CaseBaseData`; ``gusts`` (n, 6) standard normals, one row
     per control step (n ≤ 6000 is the episode length); ``episode`` the episode number for D2 when
     ``mark``. Outputs: ``first_step`` (C,) int64 — must hold −1 for every slot on entry; the first
     step at which each slot was the nearest case within θ is written there — ``visited`` (n,)

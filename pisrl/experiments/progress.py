@@ -1,7 +1,7 @@
 """A one-line progress display on stderr for the units of a plan.
 
 Workers report ``(episode, last_return, crashes, steps_done, budget_steps)`` through their
-progress callback (:mod:`pisrl.pipeline` forwards it here, from any process, through a queue);
+progress callback (:mod:`pisrl.experiments.pipeline` forwards it here, from any process, through a queue);
 the line shows the units finished, the unit that reported last with its episode, its current
 return and its crashes so far, and the estimated time left::
 
@@ -19,7 +19,7 @@ import sys
 import threading
 import time
 
-from pisrl.pipeline import format_duration
+from pisrl.experiments.pipeline import format_duration
 
 
 class ProgressDisplay:

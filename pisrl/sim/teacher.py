@@ -53,7 +53,7 @@ def teacher(obs) -> np.ndarray:
     """The teacher's action f(obs) for one observation (12,) or a batch (..., 12).
 
     The same numbers, bit for bit, as :func:`teacher_action` and the ``"baseline"`` policy of
-    :func:`pisrl.helicopter.rollout` (unclipped: the simulator clips to [−1, 1]).
+    :func:`pisrl.sim.helicopter.rollout` (unclipped: the simulator clips to [−1, 1]).
     """
     o = np.asarray(obs, dtype=np.float64)
     if o.ndim == 0 or o.shape[-1] != 12:

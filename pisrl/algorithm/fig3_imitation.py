@@ -52,9 +52,17 @@ from typing import NamedTuple
 import numba
 import numpy as np
 
-from pisrl import storage
-from pisrl.casebase import CaseBase, add_case, case_count, mark_used, nearest, nearest_within
-from pisrl.helicopter import (
+from pisrl.algorithm.casebase import (
+    CaseBase,
+    add_case,
+    case_count,
+    mark_used,
+    nearest,
+    nearest_within,
+)
+from pisrl.algorithm.fig4_management import manage
+from pisrl.experiments import storage
+from pisrl.sim.helicopter import (
     ACTION_SIZE,
     EPISODE_STEPS,
     MAX_ACTION,
@@ -65,8 +73,7 @@ from pisrl.helicopter import (
     observe,
     step_reward,
 )
-from pisrl.management import manage
-from pisrl.teacher import TEACHER_B, TEACHER_W, linear_action
+from pisrl.sim.teacher import TEACHER_B, TEACHER_W, linear_action
 
 POLICY_TEACHER = 0
 POLICY_CASE_BASE = 1
@@ -270,7 +277,7 @@ class ImitationConfig:
     hard_cap: bool = True
     """D1, the hard cap of Fig. 4."""
     wind: str = "2009-1"
-    """The MDP (a name accepted by :func:`pisrl.helicopter.as_wind`)."""
+    """The MDP (a name accepted by :func:`pisrl.sim.helicopter.as_wind`)."""
     noise: bool = True
     """Gust noise on (the competition's setting)."""
     steps: int = EPISODE_STEPS

@@ -2,19 +2,19 @@
 
 Usage::
 
-    python -m pisrl.replicate                      # the paper profile → paper_figures/
-    python -m pisrl.replicate --profile smoke      # tiny budgets, → .pisrl-cache/figures-smoke/
-    python -m pisrl.replicate --figures 7,10       # only what Figures 7 and 10 need
-    python -m pisrl.replicate --only-draw          # redraw from saved results (seconds)
-    python -m pisrl.replicate --jobs 2             # worker processes (default: one per CPU)
-    python -m pisrl.replicate --scheduler tcp://127.0.0.1:8786   # an existing Dask scheduler
-    python -m pisrl.replicate --list               # the plan: units, keys, done or not
+    python -m pisrl.experiments.replicate                      # the paper profile → paper_figures/
+    python -m pisrl.experiments.replicate --profile smoke      # tiny budgets, → .pisrl-cache/figures-smoke/
+    python -m pisrl.experiments.replicate --figures 7,10       # only what Figures 7 and 10 need
+    python -m pisrl.experiments.replicate --only-draw          # redraw from saved results (seconds)
+    python -m pisrl.experiments.replicate --jobs 2             # worker processes (default: one per CPU)
+    python -m pisrl.experiments.replicate --scheduler tcp://127.0.0.1:8786   # an existing Dask scheduler
+    python -m pisrl.experiments.replicate --list               # the plan: units, keys, done or not
 
-Two steps. **Compute**: the plan's units (:mod:`pisrl.pipeline`) that are missing or out of date
+Two steps. **Compute**: the plan's units (:mod:`pisrl.experiments.pipeline`) that are missing or out of date
 are run and saved in the cache (``.pisrl-cache/`` or ``--cache``). **Draw**: every selected
 ``replication/*.py`` script runs as plain Python in a subprocess with ``PISRL_RESULTS`` (the
 plan's index) and ``PISRL_OUT`` (the output folder) in its environment, reads the saved results
-and writes its PNG, data and manifest; then :mod:`pisrl.report` writes ``REPLICATION.md`` and
+and writes its PNG, data and manifest; then :mod:`pisrl.experiments.report` writes ``REPLICATION.md`` and
 ``replication.csv``. Run from the repository root (the scripts are found in ``./replication``).
 
 The plan of a profile is built from the modules that exist: a learner that is not in the package
@@ -40,8 +40,8 @@ from pathlib import Path
 
 import numpy as np
 
-from pisrl import pipeline, storage
-from pisrl.pipeline import PipelineError, Plan, Unit, unit_seed
+from pisrl.experiments import pipeline, storage
+from pisrl.experiments.pipeline import PipelineError, Plan, Unit, unit_seed
 
 #: The root seed of both profiles (the unit seeds follow from it, :func:`pipeline.unit_seed`).
 ROOT_SEED = pipeline.DEFAULT_ROOT_SEED
@@ -68,11 +68,11 @@ class Profile:
     budget_steps: int
     """simulator steps of every learning run (the competition's 6 000 000)"""
     step1: dict = field(default_factory=dict)
-    """overrides of :class:`pisrl.imitation.Step1Config` (issue 3's defaults otherwise)"""
+    """overrides of :class:`pisrl.algorithm.fig3_imitation.Step1Config` (issue 3's defaults otherwise)"""
     step2: dict = field(default_factory=dict)
-    """overrides of :class:`pisrl.improvement.ImprovementConfig` shared by every variant"""
+    """overrides of :class:`pisrl.algorithm.fig6_improvement.ImprovementConfig` shared by every variant"""
     step2_variants: tuple[str, ...] = ("literal", "variant", "literal-nosafety", "variant-nosafety")
-    """named step-2 configurations (:func:`pisrl.improvement.variant`): Fig. 10 draws the first
+    """named step-2 configurations (:func:`pisrl.algorithm.fig6_improvement.variant`): Fig. 10 draws the first
     two; the ``-nosafety`` ones are the safety ablation of the table"""
     step2_seeds: int | None = None
     """replicates of the step-2 learners (None: ``seeds``); one step-2 run costs 1–3 minutes"""
@@ -82,7 +82,7 @@ class Profile:
     mdp_seeds: int = 2
     """replicates per other 2009 MDP of the beyond-the-paper all-MDP table"""
     evolution: dict = field(default_factory=dict)
-    """overrides of :class:`pisrl.evolution.EvolutionConfig` shared by both starts"""
+    """overrides of :class:`pisrl.comparators.evolution.EvolutionConfig` shared by both starts"""
     episode_steps: int = EPISODE_STEPS
     default_out: str | None = None
     """output folder when --out is not given; None: paper_figures/"""
@@ -140,7 +140,7 @@ def compute_baseline(config: dict, seed: int, out_dir: Path, inputs: dict, progr
     .standard_normal((steps, 6))``, so the first k episodes do not depend on E. Writes
     ``evaluation.npz`` (returns, steps, crashed; each (E,)) and ``result.json``.
     """
-    from pisrl.helicopter import evaluate_linear
+    from pisrl.sim.helicopter import evaluate_linear
 
     episodes, steps, mdp = int(config["episodes"]), int(config["steps"]), config["mdp"]
     children = np.random.SeedSequence(seed).spawn(episodes)
@@ -175,15 +175,15 @@ def compute_baseline(config: dict, seed: int, out_dir: Path, inputs: dict, progr
 
 
 def compute_step1(config: dict, seed: int, out_dir: Path, inputs: dict, progress) -> None:
-    """Step 1 (Fig. 3) and its evaluations: :func:`pisrl.imitation.run` (issue 3)."""
-    from pisrl import imitation
+    """Step 1 (Fig. 3) and its evaluations: :func:`pisrl.algorithm.fig3_imitation.run` (issue 3)."""
+    from pisrl.algorithm import fig3_imitation as imitation
 
     imitation.run(imitation.Step1Config.from_dict(config), seed, out_dir, progress=progress)
 
 
 def compute_evolution(config: dict, seed: int, out_dir: Path, inputs: dict, progress) -> None:
-    """Fig. 10's comparator: one run of :func:`pisrl.evolution.run` (issue 6)."""
-    from pisrl import evolution
+    """Fig. 10's comparator: one run of :func:`pisrl.comparators.evolution.run` (issue 6)."""
+    from pisrl.comparators import evolution
 
     evolution.run(evolution.EvolutionConfig.from_dict(config), seed, out_dir, progress=progress)
 
@@ -221,26 +221,33 @@ def plan_units(profile: Profile, root_seed: int) -> list[Unit]:
             _unit(
                 "baseline",
                 f"baseline/{mdp}",
-                "pisrl.replicate:compute_baseline",
+                "pisrl.experiments.replicate:compute_baseline",
                 {"mdp": mdp, "episodes": p.eval_episodes, "steps": p.episode_steps},
                 root_seed,
                 cost=p.eval_episodes * p.episode_steps,
             )
         )
     eval_cost = 3 * p.eval_episodes * p.episode_steps
-    step1 = _has("pisrl.imitation", "run", "Step1Config")
+    step1 = _has("pisrl.algorithm.fig3_imitation", "run", "Step1Config")
     if step1:
-        from pisrl import imitation
+        from pisrl.algorithm import fig3_imitation as imitation
 
         config = imitation.Step1Config(**p.step1).to_dict()
         cost = (config["max_episodes"] + 3 * config["eval_episodes"]) * config["steps"]
         for r in range(p.seeds):
             name = f"step1/seed-{r}"
             units.append(
-                _unit("step1", name, "pisrl.replicate:compute_step1", config, root_seed, cost=cost)
+                _unit(
+                    "step1",
+                    name,
+                    "pisrl.experiments.replicate:compute_step1",
+                    config,
+                    root_seed,
+                    cost=cost,
+                )
             )
-    if _has("pisrl.improvement", "compute", "ImprovementConfig", "variant"):
-        from pisrl import improvement
+    if _has("pisrl.algorithm.fig6_improvement", "compute", "ImprovementConfig", "variant"):
+        from pisrl.algorithm import fig6_improvement as improvement
 
         base = improvement.ImprovementConfig(**p.step2)
         step2_seeds = p.seeds if p.step2_seeds is None else p.step2_seeds
@@ -252,7 +259,7 @@ def plan_units(profile: Profile, root_seed: int) -> list[Unit]:
                     _unit(
                         "step2",
                         f"step2/{v}/seed-{r}",
-                        "pisrl.improvement:compute",
+                        "pisrl.algorithm.fig6_improvement:compute",
                         improvement.variant(v, base).to_dict(),
                         root_seed,
                         inputs=(f"step1/seed-{r}",) if step1 else (),
@@ -261,7 +268,7 @@ def plan_units(profile: Profile, root_seed: int) -> list[Unit]:
                         seed_name=f"step2/seed-{r}",
                     )
                 )
-    if _has("pisrl.evolution", "run", "EvolutionConfig"):
+    if _has("pisrl.comparators.evolution", "run", "EvolutionConfig"):
         for r in range(p.seeds):
             for start in ("random", "teacher"):
                 config = {"mdp": "2009-1", "start": start, **p.evolution}
@@ -269,14 +276,14 @@ def plan_units(profile: Profile, root_seed: int) -> list[Unit]:
                     _unit(
                         "evolution",
                         f"evolution/{start}/seed-{r}",
-                        "pisrl.replicate:compute_evolution",
+                        "pisrl.experiments.replicate:compute_evolution",
                         config,
                         root_seed,
                         cost=config["budget_steps"] + eval_cost,
                     )
                 )
-    if _has("pisrl.shield", "plan_units", "compute", "ShieldConfig"):
-        from pisrl import shield
+    if _has("pisrl.comparators.shield", "plan_units", "compute", "ShieldConfig"):
+        from pisrl.comparators import shield
 
         units += shield.plan_units(
             root_seed,
@@ -384,7 +391,7 @@ def run_script(script: Path, index: Path, out: Path, profile: str, log_dir: Path
             pipeline.ENV_RESULTS: str(index),
             pipeline.ENV_OUT: str(out),
             pipeline.ENV_PROFILE: profile,
-            "PISRL_COMMAND": " ".join(["python -m pisrl.replicate", *sys.argv[1:]]),
+            "PISRL_COMMAND": " ".join(["python -m pisrl.experiments.replicate", *sys.argv[1:]]),
             "MPLBACKEND": "Agg",
             "PYTHONHASHSEED": "0",
         }
@@ -437,7 +444,7 @@ def _seed(text: str) -> int:
 
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(
-        prog="python -m pisrl.replicate",
+        prog="python -m pisrl.experiments.replicate",
         description="Rebuild the paper's Figures 7-11, their data, and the verdict table.",
     )
     p.add_argument(
@@ -610,7 +617,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             executor = pipeline.DaskExecutor(opts.scheduler, timeout_s=opts.scheduler_timeout_s)
         else:
             executor = None
-        from pisrl.progress import ProgressDisplay
+        from pisrl.experiments.progress import ProgressDisplay
 
         display = ProgressDisplay()
         if executor is None:
@@ -669,13 +676,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     for script, err in outcomes:
         if err is not None:
             failures.append(f"replicate: {script.relative_to(opts.root)} failed: {err}")
-    from pisrl import report as report_module
+    from pisrl.experiments import report as report_module
 
     run_info = {
         "profile": opts.profile.to_dict(),
         "root_seed": opts.root_seed,
         "command": " ".join(
-            ["python -m pisrl.replicate", *(sys.argv[1:] if argv is None else argv)]
+            ["python -m pisrl.experiments.replicate", *(sys.argv[1:] if argv is None else argv)]
         ),
         "last_compute": previous,
     }

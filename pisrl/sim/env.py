@@ -10,8 +10,8 @@ import numba
 import numpy as np
 from gymnasium import spaces
 
-from pisrl import helicopter, mdps
-from pisrl.helicopter import (
+from pisrl.sim import helicopter, mdps
+from pisrl.sim.helicopter import (
     ACTION_SIZE,
     EPISODE_STEPS,
     MAX_ACTION,
@@ -39,7 +39,7 @@ def _finite(action):
 
 @numba.njit(cache=True)
 def _step(state, t, action, xi, wind, full_altitude, obs):
-    """One control step as :func:`pisrl.helicopter.rollout` takes it; the wind at its start."""
+    """One control step as :func:`pisrl.sim.helicopter.rollout` takes it; the wind at its start."""
     crashed = control_step(state, t, action, xi, wind, full_altitude)
     observe(state, obs)
     wind_n, wind_e = wind_at(wind, substep_time(t, 0))
@@ -66,8 +66,8 @@ class HelicopterHoverEnv(gym.Env[np.ndarray, np.ndarray]):
     application to modeling helicopters" (NIPS 2006), exactly as the competition's Java
     `HelicopterState` integrates it (restated in `spec/helicopter.md`); this is the domain of
     García & Fernández's PI-SRL (IEEE ADPRL 2011). The default MDP is 2009 training MDP 1, the
-    setting of the paper's figures. The simulator is :mod:`pisrl.helicopter`: the environment
-    calls the same compiled kernels as :func:`pisrl.helicopter.rollout`, so both give the same
+    setting of the paper's figures. The simulator is :mod:`pisrl.sim.helicopter`: the environment
+    calls the same compiled kernels as :func:`pisrl.sim.helicopter.rollout`, so both give the same
     episode, bit for bit, from the same gust normals.
 
     ## Action Space
@@ -132,8 +132,8 @@ class HelicopterHoverEnv(gym.Env[np.ndarray, np.ndarray]):
 
     * `wind`: the MDP. A name (`"2009-0"` … `"2009-9"`, `"2008-0"` … `"2008-9"` for the
       competitions' training MDPs, `"none"`), a 2008 pair (p1, p2) in [-1, 1], a 2009 8-vector in
-      [0, 1] (north maxStr, hz, phase, center, then east), or a :class:`pisrl.mdps.Wind` (e.g.
-      from :func:`pisrl.mdps.sample_mdp`). Default `"2009-1"`.
+      [0, 1] (north maxStr, hz, phase, center, then east), or a :class:`pisrl.sim.mdps.Wind` (e.g.
+      from :func:`pisrl.sim.mdps.sample_mdp`). Default `"2009-1"`.
     * `noise`: gusts on (default) or off (a deterministic simulator).
     * `full_altitude`: add |down| > 20 m to the crash test (default off, as the competition).
     * `carry_noise`: keep the gust state from the previous episode on a `reset()` without a seed,
@@ -149,7 +149,7 @@ class HelicopterHoverEnv(gym.Env[np.ndarray, np.ndarray]):
     ```python
     >>> import gymnasium as gym
     >>> import pisrl
-    >>> from pisrl.teacher import teacher
+    >>> from pisrl.sim.teacher import teacher
     >>> env = gym.make("pisrl/HelicopterHover-v0")
     >>> env
     <TimeLimit<OrderEnforcing<PassiveEnvChecker<HelicopterHoverEnv<pisrl/HelicopterHover-v0>>>>>
@@ -170,7 +170,7 @@ class HelicopterHoverEnv(gym.Env[np.ndarray, np.ndarray]):
     (2009: A·sin(Ω·τ + φ) + C per axis, τ truncated down to 0.01 s), body drag on the
     air-relative velocity, tail-rotor side thrust, collective thrust, gravity; the attitude
     advanced by the exact rotation of ω·dt (no renormalisation); the body rates by drag and the
-    cyclic and rudder inputs. Constants, units and the full listing: :mod:`pisrl.helicopter`.
+    cyclic and rudder inputs. Constants, units and the full listing: :mod:`pisrl.sim.helicopter`.
 
     ## Differences from the competition code
 
@@ -232,7 +232,7 @@ class HelicopterHoverEnv(gym.Env[np.ndarray, np.ndarray]):
 
     @property
     def state(self) -> np.ndarray:
-        """A copy of the simulator state (layout: :mod:`pisrl.helicopter`)."""
+        """A copy of the simulator state (layout: :mod:`pisrl.sim.helicopter`)."""
         return self._state.copy()
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
@@ -295,6 +295,6 @@ def register() -> None:
     if ENV_ID not in gym.registry:
         gym.register(
             id=ENV_ID,
-            entry_point="pisrl.env:HelicopterHoverEnv",
+            entry_point="pisrl.sim.env:HelicopterHoverEnv",
             max_episode_steps=EPISODE_STEPS,
         )

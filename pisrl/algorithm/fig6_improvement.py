@@ -54,8 +54,8 @@ Decisions (D1–D8 are in ``../shared/spec/pisrl.md``; D9–D17 are added here):
   literal value 1: the task is undiscounted); γ is the TD discount of (d), literal 1 for the
   same reason.
 * D17 — without an initial case base, :func:`run` builds step 1 itself
-  (:func:`pisrl.imitation.step1_case_base`: step 1's defaults with this config's θ and MDP), from
-  the ``"step1"`` seed child — the first child, as in :func:`pisrl.imitation.run`, so a step-1
+  (:func:`pisrl.algorithm.fig3_imitation.step1_case_base`: step 1's defaults with this config's θ and MDP), from
+  the ``"step1"`` seed child — the first child, as in :func:`pisrl.algorithm.fig3_imitation.run`, so a step-1
   unit run with the same seed gives the same case base.
 
 The learning run (:func:`run`) is a resumable unit; its random numbers come from one root
@@ -85,8 +85,10 @@ from typing import Any
 import numba
 import numpy as np
 
-from pisrl import helicopter, imitation, management, montecarlo, storage
-from pisrl.casebase import (
+from pisrl.algorithm import fig3_imitation as imitation
+from pisrl.algorithm import fig4_management as management
+from pisrl.algorithm import fig5_montecarlo as montecarlo
+from pisrl.algorithm.casebase import (
     CaseBase,
     add_case,
     is_live,
@@ -95,7 +97,9 @@ from pisrl.casebase import (
     nearest_within,
     replace_case,
 )
-from pisrl.helicopter import (
+from pisrl.experiments import storage
+from pisrl.sim import helicopter
+from pisrl.sim.helicopter import (
     ACTION_SIZE,
     EPISODE_STEPS,
     MAX_ACTION,
@@ -105,9 +109,9 @@ from pisrl.helicopter import (
     observe,
     step_reward,
 )
-from pisrl.teacher import teacher_action
+from pisrl.sim.teacher import teacher_action
 
-RESULT_FORMAT = "pisrl.improvement"
+RESULT_FORMAT = "pisrl.algorithm.fig6_improvement"
 RESULT_VERSION = 1
 SEED_CHILDREN = ("step1", "mc", "gusts", "explore", "eval")
 ACTION_NAMES = ("aileron", "elevator", "rudder", "collective")
@@ -156,7 +160,7 @@ class ImprovementConfig:
     max_reward_start: str = "mc_best"
     """Start of maxTotalRwEpisode: the best MC return (D6) or the listing's 0 ("zero")."""
     mdp: str = "2009-1"
-    """The environment (a name for :func:`pisrl.helicopter.as_wind`): the paper's MDP."""
+    """The environment (a name for :func:`pisrl.sim.helicopter.as_wind`): the paper's MDP."""
     full_altitude: bool = False
     """Add |p_D| > 20 m to the crash test: off, as the competition."""
     checkpoint_every: int = 50
@@ -219,7 +223,7 @@ class ImprovementConfig:
         try:
             helicopter.as_wind(self.mdp)
         except (ValueError, TypeError, KeyError) as err:
-            bad("mdp", f"a wind accepted by pisrl.helicopter.as_wind ({err})", self.mdp)
+            bad("mdp", f"a wind accepted by pisrl.sim.helicopter.as_wind ({err})", self.mdp)
         if not isinstance(self.hard_cap, bool | np.bool_):
             bad("hard_cap", "True or False", self.hard_cap)
         object.__setattr__(self, "hard_cap", bool(self.hard_cap))
@@ -773,7 +777,7 @@ def run(
 
 
 def compute(config: dict, seed: int, out_dir: Path, inputs: dict, progress) -> None:
-    """The pipeline's unit (``pisrl.pipeline.Unit``): :func:`run` from a JSON config, starting
+    """The pipeline's unit (``pisrl.experiments.pipeline.Unit``): :func:`run` from a JSON config, starting
     from the ``case_base.npz`` of the one input (a step-1 unit), or from step 1 if none."""
     if len(inputs) > 1:
         raise ValueError(f"a step-2 unit reads at most one step-1 unit, got {sorted(inputs)}")

@@ -18,7 +18,7 @@ case was the nearest case within θ at some step, or was created or replaced, in
   above μ after step 4, the least recently used cases are deleted (ties: the oldest, i.e. the
   smallest id, first) until ‖CB‖ = μ. ``hard_cap=False`` is the literal listing.
 
-:func:`manage` is compiled and works on :class:`~pisrl.casebase.CaseBaseData`, so that the kernels
+:func:`manage` is compiled and works on :class:`~pisrl.algorithm.casebase.CaseBaseData`, so that the kernels
 of Fig. 3 and Fig. 6 call it after every addition; :func:`manage_case_base` wraps it for Python.
 """
 
@@ -29,7 +29,7 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
-from pisrl.casebase import (
+from pisrl.algorithm.casebase import (
     M_HIGH,
     M_LIVE,
     M_USED_LB,
@@ -99,7 +99,7 @@ def manage(data, episode, mu, phi, hard_cap):
 
 
 def manage_case_base(case_base: CaseBase, episode: int, management: Management) -> int:
-    """Fig. 4 on a :class:`~pisrl.casebase.CaseBase`; returns the number of cases deleted."""
+    """Fig. 4 on a :class:`~pisrl.algorithm.casebase.CaseBase`; returns the number of cases deleted."""
     return int(
         manage(
             case_base.data,

@@ -68,10 +68,12 @@ from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from pisrl import storage
+from pisrl.experiments import storage
 
 #: Modules that only present saved results; they are left out of :func:`compute_version`.
-PRESENTATION_MODULES = frozenset({"report.py", "progress.py", "stats.py"})
+PRESENTATION_MODULES = frozenset(
+    {"experiments/report.py", "experiments/progress.py", "experiments/stats.py"}
+)
 #: Files of a unit folder that are not results.
 BOOKKEEPING = frozenset({"unit.json", "timing.json", "error.log", ".lock"})
 #: The root seed of a plan unless the command line gives another (``--seed``).
@@ -116,7 +118,11 @@ def compute_version() -> str:
 
 #: Modules that schedule and present work but compute no result: a unit's version skips them
 #: (its compute function's own source is hashed instead when it lives in one of them).
-ORCHESTRATION_MODULES = PRESENTATION_MODULES | {"pipeline.py", "replicate.py", "__init__.py"}
+ORCHESTRATION_MODULES = PRESENTATION_MODULES | {
+    "experiments/pipeline.py",
+    "experiments/replicate.py",
+    "__init__.py",
+}
 
 
 def _pisrl_imports(tree: ast.AST) -> set[str]:
@@ -126,17 +132,30 @@ def _pisrl_imports(tree: ast.AST) -> set[str]:
         if isinstance(node, ast.Import):
             out.update(a.name for a in node.names if a.name.startswith("pisrl."))
         elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
-            if node.module == "pisrl":
-                out.update(f"pisrl.{a.name}" for a in node.names)
-            elif node.module.startswith("pisrl."):
-                out.add(node.module)
+            if node.module == "pisrl" or node.module.startswith("pisrl."):
+                # ``from pisrl.sim import helicopter`` imports the package and its module.
+                if node.module != "pisrl":
+                    out.add(node.module)
+                out.update(
+                    f"{node.module}.{a.name}"
+                    for a in node.names
+                    if _module_file(f"{node.module}.{a.name}") is not None
+                )
     return out
 
 
 def _module_file(module: str) -> Path | None:
-    rel = module.split(".", 1)[1].replace(".", "/") if "." in module else "__init__"
-    f = storage.PACKAGE_ROOT / f"{rel}.py"
-    return f if f.is_file() else None
+    """The source file of a ``pisrl`` module or package, or None if there is none."""
+    rel = module.split(".", 1)[1].replace(".", "/") if "." in module else ""
+    for f in (storage.PACKAGE_ROOT / f"{rel}.py", storage.PACKAGE_ROOT / rel / "__init__.py"):
+        if f.is_file():
+            return f
+    return None
+
+
+def _package_path(f: Path) -> str:
+    """A source file's path inside the package, as :data:`ORCHESTRATION_MODULES` names it."""
+    return f.relative_to(storage.PACKAGE_ROOT).as_posix()
 
 
 def unit_version(compute: str) -> str:
@@ -154,7 +173,7 @@ def unit_version(compute: str) -> str:
     if start is None:
         return compute_version()
     todo: set[str] = set()
-    if start.name in ORCHESTRATION_MODULES:
+    if _package_path(start) in ORCHESTRATION_MODULES:
         tree = ast.parse(start.read_text(encoding="utf-8"))
         for node in tree.body:
             if isinstance(node, ast.FunctionDef) and node.name == func:
@@ -166,7 +185,7 @@ def unit_version(compute: str) -> str:
     while todo:
         m = todo.pop()
         f = _module_file(m)
-        if m in seen or f is None or f.name in ORCHESTRATION_MODULES:
+        if m in seen or f is None or _package_path(f) in ORCHESTRATION_MODULES:
             continue
         seen.add(m)
         source = f.read_bytes()
@@ -175,7 +194,7 @@ def unit_version(compute: str) -> str:
         f = _module_file(m)
         h.update(f.relative_to(storage.PACKAGE_ROOT).as_posix().encode() + b"\0")
         h.update(f.read_bytes())
-    for f in sorted((storage.PACKAGE_ROOT / "data").glob("*.json")):
+    for f in sorted((storage.PACKAGE_ROOT / "sim" / "data").glob("*.json")):
         h.update(f.read_bytes())
     return h.hexdigest()[:16]
 
@@ -188,7 +207,7 @@ class Unit:
     ``function(config, seed, out_dir, inputs, progress)`` with ``inputs`` mapping each input
     unit's name to its (complete) result folder, and ``progress`` either ``None`` or a callable
     ``progress(episode, last_return, crashes, steps_done, budget_steps)``. It writes its result
-    files into ``out_dir`` (atomically, see :mod:`pisrl.storage`); it may keep checkpoints there
+    files into ``out_dir`` (atomically, see :mod:`pisrl.experiments.storage`); it may keep checkpoints there
     and must resume from them. ``cost`` is an estimate of the work (simulator steps) for the ETA.
     """
 
@@ -802,12 +821,12 @@ class DrawContext:
         u = self[name]
         if not u.complete:
             raise FileNotFoundError(
-                f"the results of {name!r} are missing in {u.dir}; run `python -m pisrl.replicate`"
+                f"the results of {name!r} are missing in {u.dir}; run `python -m pisrl.experiments.replicate`"
             )
         return u.dir
 
     def manifest(self, *, config: Mapping, seeds, units: Iterable[str], extra=None) -> dict:
-        """:func:`pisrl.storage.manifest` plus the keys of the units a figure was drawn from.
+        """:func:`pisrl.experiments.storage.manifest` plus the keys of the units a figure was drawn from.
 
         The wall time is the sum of the units' compute times (from their ``timing.json``).
         """
@@ -824,7 +843,7 @@ class DrawContext:
             config=config,
             seeds=seeds,
             wall_time_s=wall,
-            command=os.environ.get("PISRL_COMMAND") or "python -m pisrl.replicate",
+            command=os.environ.get("PISRL_COMMAND") or "python -m pisrl.experiments.replicate",
             extra=more,
         )
 
@@ -836,7 +855,7 @@ def load_index(path: str | os.PathLike) -> tuple[dict, Path]:
         index = storage.read_json(path)
     except FileNotFoundError:
         raise FileNotFoundError(
-            f"no results index at {path}; run `python -m pisrl.replicate` first"
+            f"no results index at {path}; run `python -m pisrl.experiments.replicate` first"
         ) from None
     return index, path.resolve().parent.parent
 
