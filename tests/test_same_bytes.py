@@ -1,0 +1,141 @@
+"""Same configuration and seed, same bytes: short runs of step 1, step 2, the Fig. 5 values and
+the comparators, compared with SHA-256 digests recorded from an earlier version of the code.
+
+A change that alters any digest changes a result; such a change has to be a deliberate change
+of the algorithm (then the digest below is updated in the same commit, with the reason in its
+message), never a side effect of a speed-up or a refactoring.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from pisrl.algorithm import fig3_imitation as imitation
+from pisrl.algorithm import fig5_montecarlo as montecarlo
+from pisrl.algorithm import fig6_improvement as improvement
+from pisrl.algorithm.casebase import CaseBase
+from pisrl.comparators import evolution as ev
+from pisrl.comparators import shield as sh
+
+_SKIP_KEYS = ("wall", "time")  # timings are state, not results
+
+
+def _array_digest(h, name: str, arr: np.ndarray) -> None:
+    h.update(name.encode())
+    h.update(str(arr.dtype).encode())
+    h.update(str(arr.shape).encode())
+    h.update(np.ascontiguousarray(arr).tobytes())
+
+
+def _clean(x):
+    if isinstance(x, dict):
+        return {k: _clean(v) for k, v in x.items() if not any(s in k for s in _SKIP_KEYS)}
+    if isinstance(x, list):
+        return [_clean(v) for v in x]
+    return x
+
+
+def folder_digest(folder: Path) -> str:
+    """SHA-256 over every array of every ``.npz`` and every ``result.json`` under ``folder``
+    (timing fields left out), in path order; checkpoints and the pipeline's state excluded."""
+    h = hashlib.sha256()
+    for path in sorted(folder.rglob("*")):
+        rel = path.relative_to(folder).as_posix()
+        if "checkpoint" in rel or not path.is_file():
+            continue
+        if path.suffix == ".npz":
+            with np.load(path, allow_pickle=False) as z:
+                for k in sorted(z.files):
+                    _array_digest(h, f"{rel}:{k}", z[k])
+        elif path.name == "result.json":
+            h.update(rel.encode())
+            h.update(json.dumps(_clean(json.loads(path.read_text())), sort_keys=True).encode())
+    return h.hexdigest()
+
+
+def _check(key: str, digest: str) -> None:
+    record = os.environ.get("PISRL_RECORD_DIGESTS")  # a file: append the digests, do not test
+    if record:
+        with open(record, "a") as f:
+            f.write(json.dumps({key: digest}) + "\n")
+        return
+    assert digest == DIGESTS[key], f"{key}: the bytes changed"
+
+
+STEP1 = imitation.Step1Config(theta=0.3, mu=2500, phi=1, max_episodes=3, eval_episodes=2)
+
+
+@pytest.fixture(scope="module")
+def step1_dir(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("step1")
+    imitation.run(STEP1, 5, out)
+    return out
+
+
+def test_a_step1_run_gives_the_recorded_bytes(step1_dir):
+    _check("step1", folder_digest(step1_dir))
+
+
+@pytest.mark.parametrize("name", ["literal", "variant-nosafety"])
+def test_a_step2_run_gives_the_recorded_bytes(step1_dir, tmp_path, name):
+    initial = CaseBase.load(step1_dir / "case_base.npz")
+    config = improvement.variant(name).replace(
+        theta=0.3,
+        sigma=9e-3 if name == "literal" else (0.01, 0.02, 0.0, 0.01),
+        Theta=3000.0,
+        mu=len(initial) + 300,  # management and the hard cap run within a few episodes
+        phi=1,
+        mc_episodes=2,
+        budget_steps=6000 * 7,
+        checkpoint_every=2,
+        eval_episodes=2,
+    )
+    improvement.run(config, 6, tmp_path, initial_case_base=initial)
+    _check(f"step2-{name}", folder_digest(tmp_path))
+
+
+def test_monte_carlo_values_give_the_recorded_bytes(step1_dir):
+    cb = CaseBase.load(step1_dir / "case_base.npz")
+    mc = montecarlo.monte_carlo_values(
+        cb, theta=0.3, episodes=3, rng=np.random.default_rng(8), first_episode=3
+    )
+    h = hashlib.sha256()
+    for name, arr in mc._asdict().items():
+        _array_digest(h, name, np.asarray(arr))
+    _array_digest(h, "values", cb.values)
+    _array_digest(h, "last_used", cb.last_used)
+    _check("mc", h.hexdigest())
+
+
+@pytest.mark.parametrize("variant", ["envelope", "safety"])
+def test_a_shielded_run_gives_the_recorded_bytes(tmp_path, variant):
+    config = sh.VARIANTS[variant]
+    config = type(config)(
+        **{**config.__dict__, "budget_steps": 60_000, "eval_episodes": 2, "seed_episodes": 2}
+    )
+    sh.run(config, 9, tmp_path)
+    _check(f"shield-{variant}", folder_digest(tmp_path))
+
+
+def test_an_evolutionary_run_gives_the_recorded_bytes(tmp_path):
+    config = ev.FIG10_CONFIGS["teacher"]
+    config = type(config)(**{**config.__dict__, "budget_steps": 60_000, "eval_episodes": 2})
+    ev.run(config, 10, tmp_path)
+    _check("evolution", folder_digest(tmp_path))
+
+
+DIGESTS = {
+    "step1": "c0774ea11c18fc5344e82b4fded2d5e09e12140505d3741df78fe412b02b6a6d",
+    "step2-literal": "3a827208c6fe1a339708ee7ec643b3b259938edc34842fb6105e2820c88d6ae7",
+    "step2-variant-nosafety": "8f596e721ec522632db916ffb185e9e9e55125696a891d77a38d90cf47e4b387",
+    "mc": "174b67efef70aebdad1897d1d5f980681d19a0734d2502158c541d5009d91cfd",
+    "shield-envelope": "f4ce0b840c61c754f4ea903ffb6ee767d96c76cff67b16dc8dc23052035e5402",
+    "shield-safety": "238a5c6341d8b03ac08b143f7ad958b5662214a8dd179578149b951c60bae910",
+    "evolution": "f883916d5f808eb243f421f1151374443c7eaef298f413f6e955bb8684e0d870",
+}
