@@ -106,7 +106,7 @@ M_LRU_HEAD = 16  # its first entry not yet known to be stale,
 M_LRU_N = 17  # and its length (0: empty or invalid)
 N_META = 18
 
-FORMAT = "pisrl.algorithm.casebase"
+FORMAT = "pisrl.casebase"
 FORMAT_VERSION = 1
 
 DEFAULT_LEAF_SIZE = 12

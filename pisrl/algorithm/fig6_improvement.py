@@ -111,7 +111,7 @@ from pisrl.sim.helicopter import (
 )
 from pisrl.sim.teacher import teacher_action
 
-RESULT_FORMAT = "pisrl.algorithm.fig6_improvement"
+RESULT_FORMAT = "pisrl.improvement"
 RESULT_VERSION = 1
 SEED_CHILDREN = ("step1", "mc", "gusts", "explore", "eval")
 ACTION_NAMES = ("aileron", "elevator", "rudder", "collective")
