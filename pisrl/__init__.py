@@ -1,7 +1,16 @@
 """pisrl: a reference replication of PI-SRL on the RL-Competition helicopter hovering task.
 
-Importing the package registers the Gymnasium environment ``pisrl/HelicopterHover-v0``
-(:class:`pisrl.sim.env.HelicopterHoverEnv`).
+The package is laid out as the paper is:
+
+* :mod:`pisrl.sim` — the helicopter simulator, the MDPs, the teacher, the Gymnasium environment
+  ``pisrl/HelicopterHover-v0`` (registered on import);
+* :mod:`pisrl.algorithm` — PI-SRL: the case base and one module per figure (Figs. 3–6);
+* :mod:`pisrl.comparators` — the evolutionary learner and the shield;
+* :mod:`pisrl.experiments` — the harness: runs, evaluations, the figures pipeline, the report.
+
+The public API (:mod:`pisrl.api`): :func:`imitate` (step 1), :func:`improve` (step 2),
+:func:`evolve` (the comparator, shielded with a :class:`ShieldConfig`), their configuration
+classes and :class:`CaseBase`.
 """
 
 from importlib.metadata import PackageNotFoundError, version
@@ -11,8 +20,28 @@ try:
 except PackageNotFoundError:  # running from a source tree that is not installed
     __version__ = "0.1.0"
 
+from pisrl.algorithm.casebase import CaseBase
+from pisrl.algorithm.fig3_imitation import ImitationConfig, ImitationResult
+from pisrl.api import EvolutionRun, evolve, imitate, improve
+from pisrl.comparators.evolution import EvolutionConfig
+from pisrl.comparators.shield import ShieldConfig
+from pisrl.experiments.step2 import ImprovementConfig, ImprovementResult
 from pisrl.sim.env import ENV_ID, register
 
 register()
 
-__all__ = ["ENV_ID", "__version__"]
+__all__ = [
+    "ENV_ID",
+    "CaseBase",
+    "EvolutionConfig",
+    "EvolutionRun",
+    "ImitationConfig",
+    "ImitationResult",
+    "ImprovementConfig",
+    "ImprovementResult",
+    "ShieldConfig",
+    "__version__",
+    "evolve",
+    "imitate",
+    "improve",
+]

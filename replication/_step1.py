@@ -2,7 +2,7 @@
 their outputs go.
 
 The results are the step-1 units of the replication plan (``python -m pisrl.experiments.replicate``): unit
-``step1/seed-<r>`` is one :func:`pisrl.algorithm.fig3_imitation.run` (Fig. 3 imitation with the step-1 defaults,
+``step1/seed-<r>`` is one :func:`pisrl.experiments.step1.run` (Fig. 3 imitation with the step-1 defaults,
 then evaluation episodes of the teacher, the case base and the pure case base on the same gusts).
 The figures draw replicate 0 (the paper shows one case base) and summarise all replicates.
 
@@ -23,8 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pisrl.algorithm import fig3_imitation as imitation
-from pisrl.experiments import pipeline, replicate, storage
+from pisrl.experiments import pipeline, replicate, step1, storage
 
 PROFILE = os.environ.get(pipeline.ENV_PROFILE, "paper")
 ROOT_SEED = pipeline.DEFAULT_ROOT_SEED
@@ -76,7 +75,7 @@ class Step1Results:
 
 def _standalone() -> Step1Results:
     """Replicate 0 of step 1, computed here when no plan index exists (by hand only)."""
-    config = imitation.Step1Config(**replicate.PROFILES[PROFILE].step1)
+    config = step1.Step1Config(**replicate.PROFILES[PROFILE].step1)
     seed = pipeline.unit_seed(ROOT_SEED, FIRST)
     folder = Path(".pisrl-cache") / "step1-standalone" / f"{PROFILE}-{seed}"
     timing_path = folder / "timing.json"
@@ -88,7 +87,7 @@ def _standalone() -> Step1Results:
             flush=True,
         )
         t0 = time.perf_counter()
-        imitation.run(config, seed, folder)
+        step1.run(config, seed, folder)
         storage.atomic_write_json(timing_path, {"wall_time_s": time.perf_counter() - t0})
     out_dir = Path(os.environ.get(pipeline.ENV_OUT, "paper_figures"))
     out_dir.mkdir(parents=True, exist_ok=True)

@@ -19,7 +19,7 @@
 # −85 130.11; "it performs a robust policy without crashing the helicopter".
 #
 # **Here:** 2009 training MDP 1 with gusts; step 1 with the documented defaults
-# (`pisrl.algorithm.fig3_imitation.Step1Config`: θ from `replication/step1_theta.py`, μ = 50 000, φ = 10, a
+# (`pisrl.experiments.step1.Step1Config`: θ from `replication/step1_theta.py`, μ = 50 000, φ = 10, a
 # budget of 100 imitation episodes). The teacher, the case-base policy (known state → the nearest
 # case's action, unknown state → the teacher) and the **pure case-base ablation** (always the
 # nearest case, no fallback) fly the *same* 100 seeded episodes (the same gust normals), so the
@@ -35,11 +35,10 @@ from __future__ import annotations
 import _step1
 import numpy as np
 
-from pisrl.algorithm import fig3_imitation as imitation
-from pisrl.experiments import stats, storage
+from pisrl.experiments import stats, step1, storage
 
 run = _step1.locate()  # by hand with no plan index: computes replicate 0 first
-saved = imitation.load_run(run.folder)  # everything below reads saved results only
+saved = step1.load_run(run.folder)  # everything below reads saved results only
 ev = saved["evaluation"]
 result = saved["result"]
 n_cases = result["summary"]["case_base_size"]
@@ -52,7 +51,7 @@ theta = result["config"]["theta"]
 rng = np.random.default_rng(_step1.BOOTSTRAP_SEED)
 names = {"teacher": "baseline (teacher)", "case_base": "case base", "pure": "pure case base"}
 summary = {}
-for policy in imitation.EVAL_POLICIES:
+for policy in step1.EVAL_POLICIES:
     r = ev[f"{policy}_returns"]
     s = stats.summarize(r, rng)
     summary[policy] = {
@@ -65,7 +64,7 @@ for policy in imitation.EVAL_POLICIES:
         "teacher_fraction": float(ev[f"{policy}_teacher_fraction"].mean()),
         "ci_method": s.method,
     }
-teacher, cb, pure = (summary[p] for p in imitation.EVAL_POLICIES)
+teacher, cb, pure = (summary[p] for p in step1.EVAL_POLICIES)
 gap = 100 * (cb["mean"] - teacher["mean"]) / abs(teacher["mean"])
 paper_gap = 100 * (_step1.PAPER_CASE_BASE - _step1.PAPER_BASELINE) / abs(_step1.PAPER_BASELINE)
 diff = ev["case_base_returns"] - ev["teacher_returns"]
@@ -122,7 +121,7 @@ if run.baseline is not None:
     )
 replicates = []
 for name, folder, seed in run.runs:
-    r = imitation.load_run(folder)
+    r = step1.load_run(folder)
     e, summ = r["evaluation"], r["result"]["summary"]
     replicates.append(
         {
@@ -158,7 +157,7 @@ if len(replicates) > 1:
 episodes = np.arange(len(ev["teacher_returns"]))
 stem = run.out_dir / "fig07_imitation"
 columns = {"episode": episodes}
-for p in imitation.EVAL_POLICIES:
+for p in step1.EVAL_POLICIES:
     columns[f"{p}_return"] = ev[f"{p}_returns"]
     columns[f"{p}_crashed"] = ev[f"{p}_crashed"]
     columns[f"{p}_steps"] = ev[f"{p}_steps"]

@@ -34,11 +34,10 @@ import _step1
 import numpy as np
 from scipy.stats import spearmanr
 
-from pisrl.algorithm import fig3_imitation as imitation
-from pisrl.experiments import storage
+from pisrl.experiments import step1, storage
 
 run = _step1.locate()
-saved = imitation.load_run(run.folder)
+saved = step1.load_run(run.folder)
 cr = saved["case_rewards"]
 theta = saved["result"]["config"]["theta"]
 states, count, reward_sum = cr["states"], cr["count"], cr["reward_sum"]

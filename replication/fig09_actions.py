@@ -33,11 +33,10 @@ import _step1
 import numpy as np
 from scipy import stats as sps
 
-from pisrl.algorithm import fig3_imitation as imitation
-from pisrl.experiments import storage
+from pisrl.experiments import step1, storage
 
 run = _step1.locate()
-saved = imitation.load_run(run.folder)
+saved = step1.load_run(run.folder)
 actions = saved["case_rewards"]["actions"]
 theta = saved["result"]["config"]["theta"]
 labels = ["a1 aileron", "a2 elevator", "a3 rudder", "a4 collective"]

@@ -19,7 +19,7 @@
 # the case base flies like the teacher. Large θ: few cases, the cases act almost always, and the
 # imitation is coarser.
 #
-# **The rule, fixed before the sweep was run** (`pisrl.algorithm.fig3_imitation.select_theta`): on the
+# **The rule, fixed before the sweep was run** (`pisrl.experiments.step1.select_theta`): on the
 # candidate grid below, choose the **largest θ** whose case-base policy (teacher fallback)
 #
 # 1. never crashed in the 50 selection episodes, and
@@ -38,7 +38,7 @@
 # episode, the teacher fraction, the mean return and the crashes of the case-base policy and of
 # the pure case-base ablation.
 #
-# Every other parameter is step 1's default (`pisrl.algorithm.fig3_imitation.Step1Config`): μ = 50 000,
+# Every other parameter is step 1's default (`pisrl.experiments.step1.Step1Config`): μ = 50 000,
 # φ = 10, a budget of 100 imitation episodes (D3), 2009 MDP 1 with gusts.
 
 # %%
@@ -53,22 +53,21 @@ from pathlib import Path
 
 import numpy as np
 
-from pisrl.algorithm import fig3_imitation as imitation
-from pisrl.experiments import pipeline, storage
+from pisrl.experiments import pipeline, step1, storage
 
 PROFILE = os.environ.get(pipeline.ENV_PROFILE, "paper")
 OUT = Path(os.environ.get(pipeline.ENV_OUT, "paper_figures"))
 SEED = pipeline.unit_seed(pipeline.DEFAULT_ROOT_SEED, "step1/theta-selection")
 SMOKE = PROFILE == "smoke"
 CONFIG = {
-    "thetas": list(imitation.THETA_CANDIDATES[-3:] if SMOKE else imitation.THETA_CANDIDATES),
-    "tolerance": imitation.THETA_TOLERANCE,
+    "thetas": list(step1.THETA_CANDIDATES[-3:] if SMOKE else step1.THETA_CANDIDATES),
+    "tolerance": step1.THETA_TOLERANCE,
     "selection_episodes": 2 if SMOKE else 50,
     "scale_episodes": 3 if SMOKE else 10,
     # Step 1's other parameters (θ itself is the swept variable, so it is not part of this).
     "step1": {
         k: v
-        for k, v in imitation.Step1Config(max_episodes=2 if SMOKE else imitation.MAX_EPISODES)
+        for k, v in step1.Step1Config(max_episodes=2 if SMOKE else step1.MAX_EPISODES)
         .to_dict()
         .items()
         if k not in ("theta", "eval_episodes")
@@ -85,12 +84,12 @@ STEM = OUT / ("step1_theta-smoke" if SMOKE else "step1_theta")
 def compute() -> dict:
     t0 = time.perf_counter()
     scale_seq, sweep_seq = np.random.SeedSequence(SEED).spawn(2)
-    scale = imitation.distance_scale(scale_seq, CONFIG["scale_episodes"])
-    sweep = imitation.theta_sweep(
+    scale = step1.distance_scale(scale_seq, CONFIG["scale_episodes"])
+    sweep = step1.theta_sweep(
         CONFIG["thetas"],
         sweep_seq,
         selection_episodes=CONFIG["selection_episodes"],
-        base=imitation.Step1Config(**CONFIG["step1"]),
+        base=step1.Step1Config(**CONFIG["step1"]),
         progress=lambda k, n, th, size: print(f"  θ = {th:g}: {size} cases ({k}/{n})", flush=True),
     )
     arrays = {f"scale_{k}": v for k, v in scale.items() if k != "observations"}
@@ -186,15 +185,15 @@ for r in rows:
         f"{r['cb_gap_percent']:7.2f} {r['cb_crashes']:8d} {r['pure_mean_return']:13.1f} "
         f"{r['pure_crashes']:10d}"
     )
-chosen = imitation.select_theta(
+chosen = step1.select_theta(
     results["sweep_theta"], results["sweep_cb_mean"], results["sweep_cb_crashes"], teacher,
     CONFIG["tolerance"],
 )  # fmt: skip
 print(f"\nrule: the largest θ with no crash and a gap of at most {100 * CONFIG['tolerance']:g} %")
-print(f"chosen θ = {chosen}   (pisrl.algorithm.fig3_imitation.THETA = {imitation.THETA})")
-if not SMOKE and chosen != imitation.THETA:
+print(f"chosen θ = {chosen}   (pisrl.experiments.step1.THETA = {step1.THETA})")
+if not SMOKE and chosen != step1.THETA:
     print(
-        "WARNING: the rule's choice differs from pisrl.algorithm.fig3_imitation.THETA; update the constant."
+        "WARNING: the rule's choice differs from pisrl.experiments.step1.THETA; update the constant."
     )
 
 buf = io.StringIO()

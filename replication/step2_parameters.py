@@ -5,8 +5,8 @@
 # step-1 case base and of the simulator, never from the paper's figures; the script prints its
 # evidence and writes it to `paper_figures/step2_parameters.json`.
 #
-# * **θ** — step 1's (`pisrl.algorithm.fig3_imitation.THETA`): step 2 explores inside the region step 1 made
-#   known; the step-1 case base is `pisrl.algorithm.fig3_imitation.Step1Config()`'s.
+# * **θ** — step 1's (`pisrl.experiments.step1.THETA`): step 2 explores inside the region step 1 made
+#   known; the step-1 case base is `pisrl.experiments.step1.Step1Config()`'s.
 # * **M** (`mc_episodes`) = 10 — Fig. 5's values get a standard error of sd/√10; 1 % of the
 #   budget.
 # * **σ** (D8) = κ·sd_i, sd_i the spread of action dimension i in the step-1 case base (Fig. 9):
@@ -40,11 +40,11 @@ import numpy as np
 from pisrl.algorithm import fig3_imitation as imitation
 from pisrl.algorithm import fig5_montecarlo as montecarlo
 from pisrl.algorithm import fig6_improvement as improvement
-from pisrl.experiments import storage
+from pisrl.experiments import step1, step2, storage
 from pisrl.sim.helicopter import EPISODE_STEPS
 
-#: Step 1's θ: `pisrl.algorithm.fig3_imitation.THETA` (issue 3's rule, `replication/step1_theta.py`).
-STEP1_THETA = imitation.THETA
+#: Step 1's θ: `pisrl.experiments.step1.THETA` (issue 3's rule, `replication/step1_theta.py`).
+STEP1_THETA = step1.THETA
 MC_EPISODES = 10
 #: κ grid, capped at 1: Eq. 2's noise is "small", never more than the actions' own spread.
 KAPPAS = (0.125, 0.25, 0.5, 1.0)
@@ -64,13 +64,13 @@ evidence: dict = {"seed": args.seed}
 # ## Step 1's case base (Fig. 3), the starting point
 
 # %%
-step1 = imitation.imitate(imitation.Step1Config().imitation(), rng_step1)  # step 1's defaults
+step1 = imitation.imitate(step1.Step1Config().imitation(), rng_step1)  # step 1's defaults
 cb1 = step1.case_base
 sd = cb1.actions.std(axis=0)
 print(f"step 1: θ = {STEP1_THETA}, {len(cb1)} cases after {step1.episodes} episodes")
 print("action sd per dimension (aileron, elevator, rudder, collective):", np.round(sd, 5))
 evidence["step1"] = {
-    "config": imitation.Step1Config().to_dict(),
+    "config": step1.Step1Config().to_dict(),
     "cases": len(cb1),
     "episodes": step1.episodes,
 }
@@ -108,8 +108,8 @@ buffers = improvement.EpisodeBuffers()
 gusts = rng_probe.standard_normal((PROBE_EPISODES, EPISODE_STEPS, 6))
 explore = rng_probe.standard_normal((PROBE_EPISODES, EPISODE_STEPS, 4))
 for kappa in KAPPAS:
-    for noise in improvement.NOISE_MODES:
-        cfg = improvement.ImprovementConfig(
+    for noise in step2.NOISE_MODES:
+        cfg = step2.ImprovementConfig(
             theta=STEP1_THETA, sigma=tuple(kappa * sd), Theta=0.0, noise=noise
         )
         rets, crashes = [], 0
@@ -163,8 +163,8 @@ G, X = 8, 4
 g_all = rng_probe.standard_normal((G, EPISODE_STEPS, 6))
 x_all = rng_probe.standard_normal((X, EPISODE_STEPS, 4))
 spread = {}
-for noise in improvement.NOISE_MODES:
-    cfg = improvement.ImprovementConfig(theta=STEP1_THETA, sigma=tuple(sigma), noise=noise)
+for noise in step2.NOISE_MODES:
+    cfg = step2.ImprovementConfig(theta=STEP1_THETA, sigma=tuple(sigma), noise=noise)
     R = np.array(
         [
             [

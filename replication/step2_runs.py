@@ -1,7 +1,7 @@
 # %% [markdown]
 # # Step 2's learning runs for issue 4 (compute only; the figures and tables read the results)
 #
-# One unit per variant × replicate (`pisrl.algorithm.fig6_improvement.VARIANTS`), computed through
+# One unit per variant × replicate (`pisrl.experiments.step2.VARIANTS`), computed through
 # `pisrl.experiments.pipeline` into `.pisrl-cache/` (resumable, cached by configuration, seed and code).
 # Replicate r of every variant uses one seed, `pipeline.unit_seed(root, f"step2/seed-{r}")`, so all
 # variants of a replicate start from the same step-1 case base (D17, built from the seed's
@@ -27,10 +27,9 @@ import argparse
 import sys
 from pathlib import Path
 
-from pisrl.algorithm import fig6_improvement as improvement
-from pisrl.experiments import pipeline
+from pisrl.experiments import pipeline, step2
 
-#: Configurations beyond `improvement.VARIANTS`, for the rudder hypothesis of issue 4: one scalar
+#: Configurations beyond `step2.VARIANTS`, for the rudder hypothesis of issue 4: one scalar
 #: σ for all four actions (Eq. 2 with a single σ, the elevator's, the largest of D8's vector), so
 #: the rudder gets ≈ 14× its own spread as noise.
 EXTRA = {
@@ -44,7 +43,7 @@ def main() -> None:
     parser.add_argument("--seeds", type=int, default=2, help="replicates per variant")
     parser.add_argument("--first-seed", type=int, default=0)
     parser.add_argument("--jobs", type=int, default=1)
-    parser.add_argument("--variants", default=",".join(improvement.VARIANTS))
+    parser.add_argument("--variants", default=",".join(step2.VARIANTS))
     parser.add_argument("--root-seed", type=int, default=pipeline.DEFAULT_ROOT_SEED)
     parser.add_argument("--budget-steps", type=int, default=6_000_000)
     parser.add_argument("--cache", type=Path, default=Path(".pisrl-cache"))
@@ -53,8 +52,8 @@ def main() -> None:
     units = []
     names = args.variants.split(",")
     configs = {
-        name: improvement.ImprovementConfig(budget_steps=args.budget_steps).replace(
-            **{**improvement.VARIANTS, **EXTRA}[name]
+        name: step2.ImprovementConfig(budget_steps=args.budget_steps).replace(
+            **{**step2.VARIANTS, **EXTRA}[name]
         )
         for name in names
     }
@@ -65,7 +64,7 @@ def main() -> None:
                 pipeline.Unit(
                     kind="step2",
                     name=f"step2/{name}/seed-{r}",
-                    compute="pisrl.algorithm.fig6_improvement:compute",
+                    compute="pisrl.experiments.step2:compute",
                     config=configs[name].to_dict(),
                     seed=pipeline.unit_seed(args.root_seed, f"step2/seed-{r}"),
                     cost=float(args.budget_steps),

@@ -10,7 +10,7 @@
 # %% [markdown]
 # # Step 2's headline numbers: literal algorithm, variants and the safety ablation
 #
-# For every variant of `pisrl.algorithm.fig6_improvement.VARIANTS` and all its complete replicates: crashed
+# For every variant of `pisrl.experiments.step2.VARIANTS` and all its complete replicates: crashed
 # episodes during learning (the paper: a mean of 4 per run), the return at the start and end of
 # learning (mean of the first and last 20 learning episodes), and the greedy case-base policy's
 # return over 100 fresh seeded episodes against the baseline's on the same gusts (paired), with
@@ -26,8 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pisrl.algorithm import fig6_improvement as improvement
-from pisrl.experiments import pipeline, stats, storage
+from pisrl.experiments import pipeline, stats, step2, storage
 
 RUNS = Path(".pisrl-cache") / "runs"
 ISSUE4_INDEXES = [
@@ -101,8 +100,8 @@ QUANTITIES = (
 rng = np.random.default_rng(BOOTSTRAP_SEED)
 table = {}
 for name in [
-    *[v for v in improvement.VARIANTS if v in per_run],
-    *sorted(set(per_run) - set(improvement.VARIANTS)),
+    *[v for v in step2.VARIANTS if v in per_run],
+    *sorted(set(per_run) - set(step2.VARIANTS)),
 ]:
     runs = sorted(per_run[name], key=lambda x: x["run"])
     table[name] = {"runs": runs, "n": len(runs)}

@@ -16,11 +16,11 @@ from pisrl.algorithm.fig3_imitation import (
     POLICY_CASE_BASE,
     POLICY_PURE,
     ImitationConfig,
-    evaluate,
     imitate,
     policy_action,
-    trace_episode,
 )
+from pisrl.experiments import evaluation, step1
+from pisrl.experiments.evaluation import evaluate, trace_episode
 from pisrl.sim import helicopter
 from pisrl.sim.teacher import TEACHER_B, TEACHER_W, teacher
 
@@ -189,7 +189,7 @@ def test_same_seed_same_case_base_bytes_included(tmp_path):
 # Evaluations
 # --------------------------------------------------------------------------------------------
 def test_the_teacher_policy_is_the_simulators_baseline():
-    normals = imitation.episode_normals(7, 3, steps=STEPS)
+    normals = evaluation.episode_normals(7, 3, steps=STEPS)
     ev = evaluate(None, 0.3, "teacher", normals, steps=STEPS)
     want = helicopter.evaluate_linear("2009-1", normals, steps=STEPS)
     np.testing.assert_array_equal(ev.returns, want.returns)
@@ -202,7 +202,7 @@ def test_every_evaluation_reports_the_teacher_fraction():
         ImitationConfig(theta=theta, mu=10_000, phi=10, max_episodes=2, steps=STEPS),
         np.random.default_rng(8),
     ).case_base
-    normals = imitation.episode_normals(9, 2, steps=STEPS)
+    normals = evaluation.episode_normals(9, 2, steps=STEPS)
     fallback = evaluate(cb, theta, "case_base", normals, steps=STEPS)
     pure = evaluate(cb, theta, "pure", normals, steps=STEPS)
     for e in range(2):
@@ -225,8 +225,8 @@ def test_case_rewards_are_the_rewards_of_the_steps_each_case_acted_on():
         ImitationConfig(theta=theta, mu=10_000, phi=10, max_episodes=2, steps=STEPS),
         np.random.default_rng(10),
     ).case_base
-    normals = imitation.episode_normals(1, 2, steps=STEPS)
-    rewards, ev = imitation.case_rewards(cb, theta, normals, steps=STEPS)
+    normals = evaluation.episode_normals(1, 2, steps=STEPS)
+    rewards, ev = evaluation.case_rewards(cb, theta, normals, steps=STEPS)
     steps_by_cases = np.round((1 - ev.teacher_fraction) * ev.steps).sum()
     assert rewards.count.sum() == steps_by_cases
     assert np.all(rewards.reward_sum <= 0)
@@ -250,26 +250,26 @@ def test_the_theta_rule_takes_the_largest_safe_and_close_candidate():
     thetas = [0.1, 0.2, 0.4, 0.8]
     means = [-100.0, -104.0, -106.0, -101.0]
     crashes = [0, 0, 0, 3]
-    assert imitation.select_theta(thetas, means, crashes, -100.0, 0.05) == 0.2
-    assert imitation.select_theta(thetas, means, crashes, -100.0, 0.10) == 0.4
-    assert imitation.select_theta(thetas, means, [1, 1, 1, 1], -100.0, 0.5) is None
+    assert step1.select_theta(thetas, means, crashes, -100.0, 0.05) == 0.2
+    assert step1.select_theta(thetas, means, crashes, -100.0, 0.10) == 0.4
+    assert step1.select_theta(thetas, means, [1, 1, 1, 1], -100.0, 0.5) is None
 
 
 def test_a_step1_run_writes_its_files_once_and_reads_back(tmp_path):
-    config = imitation.Step1Config(theta=0.3, max_episodes=2, eval_episodes=2, steps=200)
-    out = imitation.run(config, 5, tmp_path / "run")
+    config = step1.Step1Config(theta=0.3, max_episodes=2, eval_episodes=2, steps=200)
+    out = step1.run(config, 5, tmp_path / "run")
     assert out["summary"]["case_base_size"] > 0
-    again = imitation.run(config, 5, tmp_path / "run")
+    again = step1.run(config, 5, tmp_path / "run")
     assert again == out
-    saved = imitation.load_run(tmp_path / "run")
+    saved = step1.load_run(tmp_path / "run")
     cb = saved["case_base"]
     assert cb.digest() == out["summary"]["case_base_digest"]
     np.testing.assert_array_equal(saved["case_rewards"]["ids"], cb.ids)
     ev = saved["evaluation"]
     assert ev["teacher_returns"].shape == (2,) and np.all(ev["pure_teacher_fraction"] == 0)
     with pytest.raises(ValueError, match="another run"):
-        imitation.run(config, 6, tmp_path / "run")
-    twin = imitation.run(config, 5, tmp_path / "twin")
+        step1.run(config, 6, tmp_path / "run")
+    twin = step1.run(config, 5, tmp_path / "twin")
     for name in ("case_base.npz", "imitation.npz", "evaluation.npz", "case_rewards.npz",
                  "result.json"):  # fmt: skip
         assert (tmp_path / "run" / name).read_bytes() == (tmp_path / "twin" / name).read_bytes()

@@ -20,9 +20,10 @@ from scipy.spatial import cKDTree
 from pisrl.algorithm import fig3_imitation as imitation
 from pisrl.algorithm import fig4_management as management
 from pisrl.algorithm import fig5_montecarlo as montecarlo
-from pisrl.algorithm import fig6_improvement as improvement
 from pisrl.algorithm.casebase import CaseBase
-from pisrl.algorithm.fig6_improvement import EpisodeBuffers, ImprovementConfig, learning_episode
+from pisrl.algorithm.fig6_improvement import EpisodeBuffers, learning_episode
+from pisrl.experiments import step2
+from pisrl.experiments.step2 import ImprovementConfig
 from pisrl.sim.helicopter import EPISODE_STEPS, MAX_ACTION
 from pisrl.sim.teacher import teacher_action
 
@@ -116,10 +117,10 @@ def test_a_bad_parameter_is_refused_with_its_name_and_range(name, value):
         ImprovementConfig(**{name: value})
 
 
-@pytest.mark.parametrize("name", sorted(improvement.VARIANTS))
+@pytest.mark.parametrize("name", sorted(step2.VARIANTS))
 def test_every_variant_round_trips_through_json(name):
-    config = ImprovementConfig().replace(**improvement.VARIANTS[name])
-    assert improvement.variant(name) == config
+    config = ImprovementConfig().replace(**step2.VARIANTS[name])
+    assert step2.variant(name) == config
     text = json.dumps(config.to_dict(), allow_nan=False)
     assert ImprovementConfig.from_dict(json.loads(text)) == config
 
@@ -333,11 +334,11 @@ class Interrupt(Exception):
 
 def test_same_seed_same_run_byte_for_byte(step2_start, tmp_path):
     config = config_for(step2_start)
-    a = improvement.run(config, 4, tmp_path / "a", initial_case_base=step2_start)
-    b = improvement.run(config, 4, tmp_path / "b", initial_case_base=step2_start)
+    a = step2.run(config, 4, tmp_path / "a", initial_case_base=step2_start)
+    b = step2.run(config, 4, tmp_path / "b", initial_case_base=step2_start)
     assert result_bytes(tmp_path / "a") == result_bytes(tmp_path / "b")
     assert a.summary == b.summary and a.case_base == b.case_base
-    c = improvement.run(config, 5, tmp_path / "c", initial_case_base=step2_start)
+    c = step2.run(config, 5, tmp_path / "c", initial_case_base=step2_start)
     assert not np.array_equal(a.curve["returns"], c.curve["returns"])
     assert a.summary["learning_episodes"] == 6 and len(a.curve["returns"]) == 6
 
@@ -345,17 +346,17 @@ def test_same_seed_same_run_byte_for_byte(step2_start, tmp_path):
 @pytest.mark.parametrize("stop_after", [1, 2, 3, 5])
 def test_interrupted_and_resumed_equals_uninterrupted(step2_start, tmp_path, stop_after):
     config = config_for(step2_start)
-    improvement.run(config, 6, tmp_path / "whole", initial_case_base=step2_start)
+    step2.run(config, 6, tmp_path / "whole", initial_case_base=step2_start)
 
     def stop(episode, *_):
         if episode == stop_after:
             raise Interrupt
 
     with pytest.raises(Interrupt):
-        improvement.run(config, 6, tmp_path / "cut", initial_case_base=step2_start, progress=stop)
+        step2.run(config, 6, tmp_path / "cut", initial_case_base=step2_start, progress=stop)
     assert not (tmp_path / "cut" / "result.json").exists()
     seen = []
-    improvement.run(
+    step2.run(
         config,
         6,
         tmp_path / "cut",
@@ -370,8 +371,8 @@ def test_interrupted_and_resumed_equals_uninterrupted(step2_start, tmp_path, sto
 
 def test_a_finished_run_is_returned_as_saved_and_another_config_is_refused(step2_start, tmp_path):
     config = config_for(step2_start)
-    first = improvement.run(config, 1, tmp_path, initial_case_base=step2_start)
-    again = improvement.run(
+    first = step2.run(config, 1, tmp_path, initial_case_base=step2_start)
+    again = step2.run(
         config,
         1,
         tmp_path,
@@ -380,16 +381,16 @@ def test_a_finished_run_is_returned_as_saved_and_another_config_is_refused(step2
     )
     assert again.summary == first.summary and again.wall_time_s is not None
     with pytest.raises(ValueError, match="belongs to another run"):
-        improvement.run(config.replace(alpha=0.5), 1, tmp_path, initial_case_base=step2_start)
+        step2.run(config.replace(alpha=0.5), 1, tmp_path, initial_case_base=step2_start)
     with pytest.raises(ValueError, match="seed differs"):
-        improvement.run(config, 2, tmp_path, initial_case_base=step2_start)
+        step2.run(config, 2, tmp_path, initial_case_base=step2_start)
 
 
 def test_the_curve_and_summary_hold_the_headline_numbers(step2_start, tmp_path):
     config = config_for(step2_start)
-    res = improvement.run(config, 2, tmp_path, initial_case_base=step2_start)
+    res = step2.run(config, 2, tmp_path, initial_case_base=step2_start)
     c, s = res.curve, res.summary
-    assert set(improvement.CURVE_FIELDS) <= set(c)
+    assert set(step2.CURVE_FIELDS) <= set(c)
     assert c["crashed"].dtype == np.bool_ and c["updated"].dtype == np.bool_
     assert np.all(np.diff(c["steps_done"]) == c["steps"][1:])
     assert c["steps_done"][0] == 2 * 6000 + c["steps"][0]  # D12: the MC episodes count
@@ -403,7 +404,7 @@ def test_the_curve_and_summary_hold_the_headline_numbers(step2_start, tmp_path):
 
 def test_literal_max_reward_start_zero_never_updates(step2_start, tmp_path):
     """D6: with the listing's maxTotalRwEpisode = 0, returns near −8·10⁴ never pass (d)."""
-    res = improvement.run(
+    res = step2.run(
         config_for(step2_start, max_reward_start="zero"), 3, tmp_path, initial_case_base=step2_start
     )
     assert not res.curve["updated"].any() and res.case_base.digest() != ""
@@ -419,7 +420,7 @@ def test_crashed_episodes_end_at_the_crash_and_are_counted(step2_start, tmp_path
         mc_episodes=2,
         checkpoint_every=1000,
     )
-    res = improvement.run(config, 3, tmp_path, initial_case_base=step2_start)
+    res = step2.run(config, 3, tmp_path, initial_case_base=step2_start)
     c = res.curve
     assert c["crashed"].any()
     assert np.all(c["steps"][c["crashed"]] < EPISODE_STEPS)
@@ -430,10 +431,8 @@ def test_crashed_episodes_end_at_the_crash_and_are_counted(step2_start, tmp_path
 def test_compute_unit_reads_the_step1_case_base(step2_start, tmp_path):
     step2_start.save(tmp_path / "step1" / "case_base.npz")
     config = config_for(step2_start)
-    improvement.compute(
-        config.to_dict(), 4, tmp_path / "u", {"step1/seed-0": tmp_path / "step1"}, None
-    )
-    direct = improvement.run(
+    step2.compute(config.to_dict(), 4, tmp_path / "u", {"step1/seed-0": tmp_path / "step1"}, None)
+    direct = step2.run(
         config,
         4,
         tmp_path / "d",
@@ -449,8 +448,8 @@ import numpy as np
 from pisrl.algorithm import fig6_improvement as improvement
 from pisrl.algorithm.casebase import CaseBase
 cb = CaseBase.load(sys.argv[1])
-config = improvement.ImprovementConfig.from_dict(__import__("json").loads(sys.argv[2]))
-improvement.run(config, 8, sys.argv[3], initial_case_base=cb,
+config = step2.ImprovementConfig.from_dict(__import__("json").loads(sys.argv[2]))
+step2.run(config, 8, sys.argv[3], initial_case_base=cb,
                 progress=lambda e, *a: print(e, flush=True))
 """
 
@@ -460,7 +459,7 @@ def test_a_killed_process_resumes_to_the_same_bytes(step2_start, tmp_path):
     """SIGKILL at an arbitrary moment (mid-episode or mid-write), then resume."""
     step2_start.save(tmp_path / "cb.npz")
     config = config_for(step2_start, budget_steps=6000 * 22, checkpoint_every=3)
-    improvement.run(config, 8, tmp_path / "whole", initial_case_base=step2_start)
+    step2.run(config, 8, tmp_path / "whole", initial_case_base=step2_start)
     args = [
         sys.executable,
         "-c",

@@ -8,6 +8,7 @@ import pytest
 from pisrl.algorithm import fig3_imitation as imitation
 from pisrl.algorithm import fig5_montecarlo as montecarlo
 from pisrl.algorithm.casebase import CaseBase
+from pisrl.experiments import evaluation
 from pisrl.sim.helicopter import EPISODE_STEPS, rollout
 from pisrl.sim.teacher import teacher
 
@@ -105,7 +106,7 @@ def test_the_policy_is_the_same_as_step_one_s_case_base_policy(step1_case_base):
     cb = step1_case_base.copy()
     gusts = np.random.default_rng(5).standard_normal((3, EPISODE_STEPS, 6))
     mc = montecarlo.monte_carlo_values(cb, theta=THETA, episodes=3, rng=np.random.default_rng(5))
-    ev = imitation.evaluate(step1_case_base, THETA, "case_base", gusts)
+    ev = evaluation.evaluate(step1_case_base, THETA, "case_base", gusts)
     np.testing.assert_allclose(mc.returns, ev.returns, rtol=1e-12)
     np.testing.assert_array_equal(mc.steps, ev.steps)
     np.testing.assert_allclose(mc.teacher_fraction, ev.teacher_fraction, rtol=1e-12)

@@ -28,7 +28,7 @@ Decisions (numbered in ``../shared/spec/pisrl.md``; D9+ are this module's and ``
 
 :func:`cb_policy_episode` flies the same greedy policy as :func:`pisrl.algorithm.fig3_imitation.policy_episode`
 (``policy="case_base"``) with Fig. 5's visit bookkeeping added; ``tests/test_montecarlo.py`` proves
-that both give the same returns. Evaluations of a case base use :func:`pisrl.algorithm.fig3_imitation.evaluate`.
+that both give the same returns. Evaluations of a case base use :func:`pisrl.experiments.evaluation.evaluate`.
 """
 
 from __future__ import annotations

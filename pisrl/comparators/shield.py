@@ -125,7 +125,7 @@ class ShieldConfig(ev.EvolutionConfig):
     """envelope: fraction of the 30° tilt limit (rotation angle from level, 2·acos|q_w|)"""
     theta: float = 0.141
     """safety: θ of the safety function on the raw observations (step 1's θ,
-    :data:`pisrl.algorithm.fig3_imitation.THETA`)"""
+    :data:`pisrl.experiments.step1.THETA`)"""
     add_radius: float = 0.5
     """safety: a visited state of an accepted episode is added at distance ≥ add_radius·θ"""
     seed_episodes: int = 10

@@ -71,9 +71,8 @@ from pathlib import Path
 from pisrl.experiments import storage
 
 #: Modules that only present saved results; they are left out of :func:`compute_version`.
-PRESENTATION_MODULES = frozenset(
-    {"experiments/report.py", "experiments/progress.py", "experiments/stats.py"}
-)
+#: (stats.py is not one of them: step 2's summaries compute their intervals with it.)
+PRESENTATION_MODULES = frozenset({"experiments/report.py", "experiments/progress.py"})
 #: Files of a unit folder that are not results.
 BOOKKEEPING = frozenset({"unit.json", "timing.json", "error.log", ".lock"})
 #: The root seed of a plan unless the command line gives another (``--seed``).

@@ -68,11 +68,11 @@ class Profile:
     budget_steps: int
     """simulator steps of every learning run (the competition's 6 000 000)"""
     step1: dict = field(default_factory=dict)
-    """overrides of :class:`pisrl.algorithm.fig3_imitation.Step1Config` (issue 3's defaults otherwise)"""
+    """overrides of :class:`pisrl.experiments.step1.Step1Config` (issue 3's defaults otherwise)"""
     step2: dict = field(default_factory=dict)
-    """overrides of :class:`pisrl.algorithm.fig6_improvement.ImprovementConfig` shared by every variant"""
+    """overrides of :class:`pisrl.experiments.step2.ImprovementConfig` shared by every variant"""
     step2_variants: tuple[str, ...] = ("literal", "variant", "literal-nosafety", "variant-nosafety")
-    """named step-2 configurations (:func:`pisrl.algorithm.fig6_improvement.variant`): Fig. 10 draws the first
+    """named step-2 configurations (:func:`pisrl.experiments.step2.variant`): Fig. 10 draws the first
     two; the ``-nosafety`` ones are the safety ablation of the table"""
     step2_seeds: int | None = None
     """replicates of the step-2 learners (None: ``seeds``); one step-2 run costs 1–3 minutes"""
@@ -175,10 +175,11 @@ def compute_baseline(config: dict, seed: int, out_dir: Path, inputs: dict, progr
 
 
 def compute_step1(config: dict, seed: int, out_dir: Path, inputs: dict, progress) -> None:
-    """Step 1 (Fig. 3) and its evaluations: :func:`pisrl.algorithm.fig3_imitation.run` (issue 3)."""
-    from pisrl.algorithm import fig3_imitation as imitation
+    """Step 1 (Fig. 3) and its evaluations: :func:`pisrl.experiments.step1.run` (issue 3)."""
 
-    imitation.run(imitation.Step1Config.from_dict(config), seed, out_dir, progress=progress)
+    from pisrl.experiments import step1
+
+    step1.run(step1.Step1Config.from_dict(config), seed, out_dir, progress=progress)
 
 
 def compute_evolution(config: dict, seed: int, out_dir: Path, inputs: dict, progress) -> None:
@@ -230,9 +231,7 @@ def plan_units(profile: Profile, root_seed: int) -> list[Unit]:
     eval_cost = 3 * p.eval_episodes * p.episode_steps
     step1 = _has("pisrl.algorithm.fig3_imitation", "run", "Step1Config")
     if step1:
-        from pisrl.algorithm import fig3_imitation as imitation
-
-        config = imitation.Step1Config(**p.step1).to_dict()
+        config = step1.Step1Config(**p.step1).to_dict()
         cost = (config["max_episodes"] + 3 * config["eval_episodes"]) * config["steps"]
         for r in range(p.seeds):
             name = f"step1/seed-{r}"
@@ -247,9 +246,9 @@ def plan_units(profile: Profile, root_seed: int) -> list[Unit]:
                 )
             )
     if _has("pisrl.algorithm.fig6_improvement", "compute", "ImprovementConfig", "variant"):
-        from pisrl.algorithm import fig6_improvement as improvement
+        from pisrl.experiments import step2
 
-        base = improvement.ImprovementConfig(**p.step2)
+        base = step2.ImprovementConfig(**p.step2)
         step2_seeds = p.seeds if p.step2_seeds is None else p.step2_seeds
         for r in range(step2_seeds):  # replicates outer: the first seeds of every variant first
             for v in p.step2_variants:
@@ -259,8 +258,8 @@ def plan_units(profile: Profile, root_seed: int) -> list[Unit]:
                     _unit(
                         "step2",
                         f"step2/{v}/seed-{r}",
-                        "pisrl.algorithm.fig6_improvement:compute",
-                        improvement.variant(v, base).to_dict(),
+                        "pisrl.experiments.step2:compute",
+                        step2.variant(v, base).to_dict(),
                         root_seed,
                         inputs=(f"step1/seed-{r}",) if step1 else (),
                         cost=base.budget_steps + eval_cost,

@@ -17,10 +17,12 @@ Definitions
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from typing import NamedTuple
 
 import numpy as np
+from scipy import stats as scipy_stats
 
 #: Bootstrap resamples used by :func:`summarize` (rliable's default is 2000 for its stratified
 #: bootstrap; the percentile interval's quantiles are stable to ~0.01 σ at this size).
@@ -161,3 +163,15 @@ def summarize(
         level=level,
         method=f"percentile bootstrap of the mean, {n_resamples} resamples",
     )
+
+
+def mean_interval(x, confidence: float = 0.95) -> dict:
+    """Mean of ``x`` (n,) with a Student-t ``confidence`` interval (n − 1 degrees of freedom)."""
+    x = np.asarray(x, dtype=np.float64)
+    n = x.size
+    mean = float(x.mean())
+    if n < 2:
+        return {"mean": mean, "lo": math.nan, "hi": math.nan, "n": int(n), "sd": math.nan}
+    sd = float(x.std(ddof=1))
+    half = float(scipy_stats.t.ppf(0.5 + confidence / 2, n - 1)) * sd / math.sqrt(n)
+    return {"mean": mean, "lo": mean - half, "hi": mean + half, "n": int(n), "sd": sd}

@@ -13,15 +13,15 @@ import numba
 import numpy as np
 import pytest
 
-from pisrl.algorithm import fig3_imitation as imitation
 from pisrl.algorithm.casebase import CaseBase, brute_force_nearest, nearest
+from pisrl.experiments import evaluation, step1
 from pisrl.sim import helicopter
 from pisrl.sim.teacher import teacher
 
 pytestmark = pytest.mark.bench
 
 SIZES = (1_000, 10_000, 50_000)
-THETA = imitation.THETA  # the step-1 θ (0.141)
+THETA = step1.THETA  # the step-1 θ (0.141)
 
 
 @pytest.fixture(scope="module")
@@ -76,10 +76,10 @@ def test_bench_brute_force_query(benchmark, case_bases, baseline_states, n):
 def test_bench_case_base_policy_episode(benchmark, case_bases, n):
     """One 6000-step episode of the case-base policy (the step-1 θ, the teacher as fallback)."""
     cb = case_bases[n]
-    normals = imitation.episode_normals(99, 1)
-    imitation.evaluate(cb, THETA, "case_base", normals)
+    normals = evaluation.episode_normals(99, 1)
+    evaluation.evaluate(cb, THETA, "case_base", normals)
     result = benchmark.pedantic(
-        imitation.evaluate, args=(cb, THETA, "case_base", normals), rounds=10, iterations=1
+        evaluation.evaluate, args=(cb, THETA, "case_base", normals), rounds=10, iterations=1
     )
     benchmark.extra_info["teacher_fraction"] = float(result.teacher_fraction[0])
     benchmark.extra_info["steps"] = int(result.steps[0])
@@ -87,8 +87,8 @@ def test_bench_case_base_policy_episode(benchmark, case_bases, n):
 
 def test_bench_teacher_episode(benchmark):
     """The simulator and the teacher alone: one 6000-step episode (the per-step floor)."""
-    normals = imitation.episode_normals(99, 1)
-    imitation.evaluate(None, THETA, "teacher", normals)
+    normals = evaluation.episode_normals(99, 1)
+    evaluation.evaluate(None, THETA, "teacher", normals)
     benchmark.pedantic(
-        imitation.evaluate, args=(None, THETA, "teacher", normals), rounds=10, iterations=1
+        evaluation.evaluate, args=(None, THETA, "teacher", normals), rounds=10, iterations=1
     )

@@ -10,15 +10,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from pisrl.algorithm import fig3_imitation as imitation
 from pisrl.algorithm import fig5_montecarlo as montecarlo
 from pisrl.algorithm.casebase import CaseBase
-from pisrl.algorithm.fig6_improvement import (
-    EpisodeBuffers,
-    ImprovementConfig,
-    learning_episode,
-    variant,
-)
+from pisrl.algorithm.fig6_improvement import EpisodeBuffers, learning_episode
+from pisrl.experiments.step1 import step1_case_base
+from pisrl.experiments.step2 import ImprovementConfig, variant
 
 pytestmark = pytest.mark.bench
 
@@ -26,7 +22,7 @@ pytestmark = pytest.mark.bench
 @pytest.fixture(scope="module")
 def step1() -> CaseBase:
     config = ImprovementConfig()
-    cb = imitation.step1_case_base(np.random.default_rng(0), theta=config.theta)
+    cb = step1_case_base(np.random.default_rng(0), theta=config.theta)
     montecarlo.monte_carlo_values(
         cb,
         theta=config.theta,

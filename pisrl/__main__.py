@@ -1,0 +1,7 @@
+"""``python -m pisrl``: the figures pipeline's command line (:mod:`pisrl.experiments.replicate`)."""
+
+import sys
+
+from pisrl.experiments.replicate import main
+
+sys.exit(main())
