@@ -96,6 +96,21 @@ if TYPE_CHECKING:
     from pisrl.experiments.step2 import ImprovementConfig
 
 
+@numba.njit(cache=True, inline="always")
+def _known_case(data, obs, theta, safety):
+    """Fig. 6 (b)'s retrieval: ``(acting, slot)``, the case whose action is executed and the case
+    the step's record belongs to (−1: none, the teacher acts / a new case).
+
+    With the safety function both are the nearest case within θ. D11, the safety ablation: the
+    nearest case acts wherever it is, and only its identity needs a distance below θ.
+    """
+    if safety:
+        slot, _ = nearest_within(data, obs, theta)
+        return slot, slot
+    acting, dist = nearest(data, obs)
+    return acting, acting if dist < theta else -1
+
+
 @numba.njit(cache=True)
 def improvement_episode(
     data,
@@ -155,12 +170,7 @@ def improvement_episode(
     teacher_steps = 0
     # Fig. 6 (b): case generation, one case per step
     for k in range(n):
-        if safety:
-            slot, _ = nearest_within(data, obs, theta)  # known ⇔ distance < θ
-            acting = slot
-        else:  # D11: the nearest case acts wherever it is; only its identity needs d < θ
-            acting, dist = nearest(data, obs)
-            slot = acting if dist < theta else -1
+        acting, slot = _known_case(data, obs, theta, safety)  # Eq. 1: known ⇔ distance < θ
         for i in range(OBS_SIZE):
             ep_obs[k, i] = obs[i]
         if acting >= 0:
