@@ -12,6 +12,7 @@ numbers.
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import tempfile
 from contextlib import contextmanager
@@ -83,7 +84,7 @@ class EvolutionRun:
     """A finished evolutionary run in memory: the summary and its arrays."""
 
     result: EvolutionResult
-    """the summary (``result.json``)"""
+    """the summary (``result.json``); its ``out_dir`` is ``None`` when no folder was given"""
     curve: dict[str, np.ndarray]
     """per candidate episode: returns, crashed, steps, generation, … (``curve.npz``)"""
     best: dict[str, np.ndarray]
@@ -105,4 +106,6 @@ def evolve(
         result = learner.run(config, seed, folder, progress=progress)
         curve = dict(result.curve())
         best = dict(evolution.load_best(folder))
+    if out_dir is None:
+        result = dataclasses.replace(result, out_dir=None)
     return EvolutionRun(result, curve, best)
