@@ -229,8 +229,10 @@ def plan_units(profile: Profile, root_seed: int) -> list[Unit]:
             )
         )
     eval_cost = 3 * p.eval_episodes * p.episode_steps
-    step1 = _has("pisrl.algorithm.fig3_imitation", "run", "Step1Config")
-    if step1:
+    has_step1 = _has("pisrl.experiments.step1", "run", "Step1Config")
+    if has_step1:
+        from pisrl.experiments import step1
+
         config = step1.Step1Config(**p.step1).to_dict()
         cost = (config["max_episodes"] + 3 * config["eval_episodes"]) * config["steps"]
         for r in range(p.seeds):
@@ -245,7 +247,7 @@ def plan_units(profile: Profile, root_seed: int) -> list[Unit]:
                     cost=cost,
                 )
             )
-    if _has("pisrl.algorithm.fig6_improvement", "compute", "ImprovementConfig", "variant"):
+    if _has("pisrl.experiments.step2", "compute", "ImprovementConfig", "variant"):
         from pisrl.experiments import step2
 
         base = step2.ImprovementConfig(**p.step2)
@@ -261,7 +263,7 @@ def plan_units(profile: Profile, root_seed: int) -> list[Unit]:
                         "pisrl.experiments.step2:compute",
                         step2.variant(v, base).to_dict(),
                         root_seed,
-                        inputs=(f"step1/seed-{r}",) if step1 else (),
+                        inputs=(f"step1/seed-{r}",) if has_step1 else (),
                         cost=base.budget_steps + eval_cost,
                         # every variant of replicate r flies the same gusts (issue 4's CRN)
                         seed_name=f"step2/seed-{r}",
