@@ -64,15 +64,15 @@ evidence: dict = {"seed": args.seed}
 # ## Step 1's case base (Fig. 3), the starting point
 
 # %%
-step1 = imitation.imitate(step1.Step1Config().imitation(), rng_step1)  # step 1's defaults
-cb1 = step1.case_base
+step1_result = imitation.imitate(step1.Step1Config().imitation(), rng_step1)  # step 1's defaults
+cb1 = step1_result.case_base
 sd = cb1.actions.std(axis=0)
-print(f"step 1: θ = {STEP1_THETA}, {len(cb1)} cases after {step1.episodes} episodes")
+print(f"step 1: θ = {STEP1_THETA}, {len(cb1)} cases after {step1_result.episodes} episodes")
 print("action sd per dimension (aileron, elevator, rudder, collective):", np.round(sd, 5))
 evidence["step1"] = {
     "config": step1.Step1Config().to_dict(),
     "cases": len(cb1),
-    "episodes": step1.episodes,
+    "episodes": step1_result.episodes,
 }
 evidence["action_sd"] = sd
 
