@@ -16,12 +16,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pisrl.algorithm import fig3_imitation as imitation
 from pisrl.algorithm import fig5_montecarlo as montecarlo
-from pisrl.algorithm import fig6_improvement as improvement
 from pisrl.algorithm.casebase import CaseBase
 from pisrl.comparators import evolution as ev
 from pisrl.comparators import shield as sh
+from pisrl.experiments import step1 as imitation
+from pisrl.experiments import step2 as improvement
 
 _SKIP_KEYS = ("wall", "time")  # timings are state, not results
 
@@ -131,11 +131,11 @@ def test_an_evolutionary_run_gives_the_recorded_bytes(tmp_path):
 
 
 DIGESTS = {
-    "step1": "c0774ea11c18fc5344e82b4fded2d5e09e12140505d3741df78fe412b02b6a6d",
-    "step2-literal": "3a827208c6fe1a339708ee7ec643b3b259938edc34842fb6105e2820c88d6ae7",
-    "step2-variant-nosafety": "8f596e721ec522632db916ffb185e9e9e55125696a891d77a38d90cf47e4b387",
+    "step1": "4760da1a10ab49c93e0a69a9e1c679d1b1b1b73dd1478a761b4ed4481a92c18e",
+    "step2-literal": "03444f4b3d206bc4a9febf44b04a6c76d32bb64fba51110bf896718e68511a20",
+    "step2-variant-nosafety": "72d1d21899d45875f16bcdee436f7c56997f0eecca674323aaaa91bb1a640477",
     "mc": "174b67efef70aebdad1897d1d5f980681d19a0734d2502158c541d5009d91cfd",
     "shield-envelope": "f4ce0b840c61c754f4ea903ffb6ee767d96c76cff67b16dc8dc23052035e5402",
-    "shield-safety": "238a5c6341d8b03ac08b143f7ad958b5662214a8dd179578149b951c60bae910",
+    "shield-safety": "19862c7a90210d931e8bcd9dd13e77ed1608e719d359da51cd748fa3fab35ab4",
     "evolution": "f883916d5f808eb243f421f1151374443c7eaef298f413f6e955bb8684e0d870",
 }
