@@ -22,6 +22,8 @@ The per-step loops of Fig. 3 and Fig. 6 (b) are compiled, so the storage is a
 :func:`nearest_within(data, s, theta)`           ``(slot, distance)`` if distance < θ, else
                                                  ``(−1, inf)``: the safety test, faster
 :func:`add_case(data, s, a, v, episode)`         new slot (needs capacity, see ``reserve``)
+:func:`append_case`, :func:`settle_index`        the same for a batch: the index is brought
+                                                 up to date once, after it
 :func:`replace_case(data, slot, a, v, episode)`  new action and value; the state stays
 :func:`mark_used(data, slot, episode)`           D2
 :func:`delete_slot(data, slot)`                  remove a case
@@ -545,12 +547,33 @@ def refresh_index(data):
 
 
 @numba.njit(cache=True)
+def settle_index(data):
+    """Rebuild the kd-tree unless the buffer holds at most ``min_buffer`` cases and at most an
+    eighth of the tree's entries are tombstones: the call after a batch of additions and
+    deletions (Fig. 6 (d)) that no query interrupts, so that the queries of the next episode find
+    almost every case in the tree instead of the brute-forced buffer."""
+    meta = data.meta
+    if meta[M_BUF_N] > meta[M_MIN_BUF] or meta[M_TREE_DEAD] > meta[M_TREE_N] // 8:
+        rebuild_index(data)
+
+
+@numba.njit(cache=True)
 def add_case(data, s, a, v, episode):
     """Add the case ⟨s, a, v⟩ used in ``episode``; return its slot (its id is ``ids[slot]``).
 
     Needs free capacity (:func:`free_capacity`; call :meth:`CaseBase.reserve` before a compiled
     episode): raises ``ValueError`` when the arrays are full.
     """
+    slot = append_case(data, s, a, v, episode)
+    refresh_index(data)
+    return slot
+
+
+@numba.njit(cache=True)
+def append_case(data, s, a, v, episode):
+    """:func:`add_case` without the index upkeep: the case joins the buffer whatever its size.
+    For a batch of additions with no query in between; call :func:`settle_index` (or
+    :func:`refresh_index`) after the batch. Queries stay exact in between, only slower."""
     meta = data.meta
     if meta[M_FREE] > 0:
         meta[M_FREE] -= 1
@@ -580,7 +603,6 @@ def add_case(data, s, a, v, episode):
     data.buf_id[j] = cid
     data.buf_pos[slot] = j
     meta[M_BUF_N] = j + 1
-    refresh_index(data)
     return slot
 
 

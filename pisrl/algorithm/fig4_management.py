@@ -68,6 +68,16 @@ def manage(data, episode, mu, phi, hard_cap):
     ``hard_cap`` switches on D1 (module docstring). The result depends on the cases' ids and
     last-used episodes only, never on their slots.
     """
+    deleted = delete_unused(data, episode, mu, phi, hard_cap)
+    refresh_index(data)
+    return deleted
+
+
+@numba.njit(cache=True)
+def delete_unused(data, episode, mu, phi, hard_cap):
+    """:func:`manage` without the index upkeep (the deleted cases stay as tombstones): for a batch
+    of additions with no query in between, followed by
+    :func:`~pisrl.algorithm.casebase.settle_index`. The same deletions as :func:`manage`."""
     meta = data.meta
     # Fig. 4 (2): if ‖CB‖ ≤ μ return
     if meta[M_LIVE] <= mu:
@@ -94,7 +104,6 @@ def manage(data, episode, mu, phi, hard_cap):
         while meta[M_LIVE] > mu:
             delete_slot(data, least_recently_used(data))
             deleted += 1
-    refresh_index(data)
     return deleted
 
 

@@ -72,12 +72,13 @@ import numpy as np
 from pisrl.algorithm import fig4_management as management
 from pisrl.algorithm.casebase import (
     CaseBase,
-    add_case,
+    append_case,
     is_live,
     mark_used,
     nearest,
     nearest_within,
     replace_case,
+    settle_index,
 )
 from pisrl.sim import helicopter
 from pisrl.sim.helicopter import (
@@ -231,9 +232,11 @@ def improvement_episode(
                     replace_case(data, u, ep_action[i], data.values[u] + alpha * delta, episode)
                     replaced += 1
             else:  # CB := CB ∪ cᵢ (D14 when u was deleted earlier in this loop)
-                add_case(data, ep_state[i], ep_action[i], ep_value[i], episode)
+                append_case(data, ep_state[i], ep_action[i], ep_value[i], episode)
                 added += 1
-                deleted += management.manage(data, episode, mu, phi, hard_cap)  # Fig. 4, D1
+                deleted += management.delete_unused(data, episode, mu, phi, hard_cap)  # Fig. 4
+        # No query runs inside (d): the index is brought up to date once, for the next episode.
+        settle_index(data)
     return (
         steps,
         crashed,
