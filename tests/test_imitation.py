@@ -22,7 +22,7 @@ from pisrl.algorithm.fig3_imitation import (
 from pisrl.experiments import evaluation, step1
 from pisrl.experiments.evaluation import evaluate, trace_episode
 from pisrl.sim import helicopter
-from pisrl.sim.teacher import TEACHER_B, TEACHER_W, teacher
+from pisrl.sim.teacher import teacher
 
 STEPS = 400  # short episodes keep the tests fast
 
@@ -71,8 +71,7 @@ def case_bases_and_states(draw):
 def test_the_teacher_acts_in_every_unknown_state_and_the_nearest_case_in_every_known_one(example):
     base, s, theta = example
     a = np.zeros(4)
-    raw = np.zeros(4)
-    slot = policy_action(base.data, theta, POLICY_CASE_BASE, TEACHER_W, TEACHER_B, s, raw, a)
+    slot = policy_action(base.data, theta, POLICY_CASE_BASE, s, a)
     cid, dist = brute_force_distance(base, s)
     if base.nearest(s).distance >= theta:  # farther than θ from every case: unknown
         assert slot == -1
@@ -82,7 +81,7 @@ def test_the_teacher_acts_in_every_unknown_state_and_the_nearest_case_in_every_k
         np.testing.assert_array_equal(a, base.data.actions[slot])
     assert dist == pytest.approx(base.nearest(s).distance, rel=1e-12)
     # The pure case-base policy always takes the nearest case's action.
-    slot = policy_action(base.data, theta, POLICY_PURE, TEACHER_W, TEACHER_B, s, raw, a)
+    slot = policy_action(base.data, theta, POLICY_PURE, s, a)
     assert base.data.ids[slot] == base.nearest(s).id
     np.testing.assert_array_equal(a, base.data.actions[slot])
 
@@ -127,8 +126,8 @@ def test_a_tiny_theta_imitates_the_teacher_exactly():
     """θ → 0: every state is unknown, so the teacher acts at every step and every step adds."""
     normals = np.random.default_rng(1).standard_normal((STEPS, 6))
     res = imitation.imitation_episode(
-        CaseBase(capacity=STEPS).data, 1e-12, TEACHER_W, TEACHER_B,
-        helicopter.as_wind("2009-1"), normals, True, STEPS, 0, 10**6, 10, True, False,
+        CaseBase(capacity=STEPS).data, 1e-12, helicopter.as_wind("2009-1"),
+        normals, True, STEPS, 0, 10**6, 10, True, False,
     )  # fmt: skip
     added, total, crashed, steps = res
     want = helicopter.rollout("baseline", "2009-1", normals, steps=STEPS)
@@ -141,7 +140,7 @@ def test_a_huge_theta_stores_one_case_and_replays_it():
     normals = np.random.default_rng(2).standard_normal((STEPS, 6))
     cb = CaseBase(capacity=STEPS)
     added, total, crashed, steps = imitation.imitation_episode(
-        cb.data, 1e9, TEACHER_W, TEACHER_B, helicopter.as_wind("2009-1"),
+        cb.data, 1e9, helicopter.as_wind("2009-1"),
         normals, True, STEPS, 0, 10**6, 10, True, False,
     )  # fmt: skip
     assert added == 1 and len(cb) == 1

@@ -51,27 +51,21 @@ from typing import NamedTuple
 import numba
 import numpy as np
 
-from pisrl.algorithm.casebase import (
-    CaseBase,
-    add_case,
-    case_count,
-    mark_used,
-    nearest,
-    nearest_within,
-)
+from pisrl.algorithm.casebase import CaseBase, add_case, case_count, mark_used
 from pisrl.algorithm.fig4_management import manage
+from pisrl.algorithm.safety import NO_NOISE, clip_action, safety_step
 from pisrl.sim.helicopter import (
     ACTION_SIZE,
     EPISODE_STEPS,
-    MAX_ACTION,
     OBS_SIZE,
     STATE_SIZE,
     as_wind,
     control_step,
     observe,
+    start_episode,
     step_reward,
 )
-from pisrl.sim.teacher import TEACHER_B, TEACHER_W, linear_action
+from pisrl.sim.teacher import teacher_action
 
 POLICY_TEACHER = 0
 POLICY_CASE_BASE = 1
@@ -82,20 +76,10 @@ POLICIES = {"teacher": POLICY_TEACHER, "case_base": POLICY_CASE_BASE, "pure": PO
 # --------------------------------------------------------------------------------------------
 # Compiled kernels
 # --------------------------------------------------------------------------------------------
-@numba.njit(cache=True, inline="always")
-def _teacher(teacher_w, teacher_b, s, raw, a):
-    """a ← f(s) = W·s + b, clipped to [−1, 1] as the simulator executes it."""
-    linear_action(teacher_w, teacher_b, s, raw)
-    for i in range(a.shape[0]):
-        a[i] = min(max(raw[i], -MAX_ACTION), MAX_ACTION)
-
-
 @numba.njit(cache=True)
 def imitation_episode(
     data,
     theta,
-    teacher_w,
-    teacher_b,
     wind,
     normals,
     noisy,
@@ -108,32 +92,29 @@ def imitation_episode(
 ):
     """One episode of Fig. 3 on the case base ``data`` (changed in place).
 
-    ``theta`` θ; the teacher f(s) = ``teacher_w``·s + ``teacher_b``; ``wind`` the simulator's
-    eight coefficients; ``normals`` (steps, 6) gust normals (used if ``noisy``);
-    ``max_episode_length`` steps; ``episode`` the episode number (for D2 and Fig. 4);
-    ``mu``, ``phi``, ``hard_cap`` the management routine's μ, φ and D1. Needs free capacity for
-    ``max_episode_length`` additions. Returns (cases added, return, crashed, steps taken).
+    ``theta`` θ; ``wind`` the simulator's eight coefficients; ``normals`` (steps, 6) gust normals
+    (used if ``noisy``); ``max_episode_length`` steps; ``episode`` the episode number (for D2 and
+    Fig. 4); ``mu``, ``phi``, ``hard_cap`` the management routine's μ, φ and D1. Needs free
+    capacity for ``max_episode_length`` additions. Returns (cases added, return, crashed, steps
+    taken).
     """
     state = np.zeros(STATE_SIZE)
-    state[12] = 1.0  # the start state: at rest at the origin, level
     s_k = np.zeros(OBS_SIZE)
+    start_episode(state, s_k)
     a_k = np.zeros(ACTION_SIZE)
-    raw = np.zeros(ACTION_SIZE)
     xi = np.zeros(6)
     added = 0
     total_reward = 0.0
     crashed = False
-    observe(state, s_k)
     k = 0  # Fig. 3: Set k = 0
     while k < max_episode_length:  # Fig. 3: while k < maxEpisodeLength do
         # Fig. 3: Compute the instance ⟨s_c, a_c⟩ closest to the current state s_k
-        # Fig. 3: if distance(s_c, s_k) < θ   (one exact query answers both: nearest_within)
-        c, _ = nearest_within(data, s_k, theta)
+        # Fig. 3: if distance(s_c, s_k) < θ: Set a_k = a_c, else Set a_k = f(s_k)
+        c, _ = safety_step(data, s_k, theta, True, NO_NOISE, NO_NOISE, a_k)
         if c >= 0:
-            a_k[:] = data.actions[c]  # Fig. 3: Set a_k = a_c
             mark_used(data, c, episode)  # D2
         else:
-            _teacher(teacher_w, teacher_b, s_k, raw, a_k)  # Fig. 3: Set a_k = f(s_k)
+            clip_action(a_k)  # the case stores the executed action
             add_case(data, s_k, a_k, 0.0, episode)  # Fig. 3: c_new = (s_k, a_k); CB := CB ∪ c_new
             added += 1
             manage(data, episode, mu, phi, hard_cap)  # Fig. 3: call case base management routines
@@ -150,7 +131,7 @@ def imitation_episode(
 
 
 @numba.njit(cache=True)
-def policy_action(data, theta, policy, teacher_w, teacher_b, s, raw, a):
+def policy_action(data, theta, policy, s, a):
     """The action of a step-1 ``policy`` in state ``s``, written into ``a``; returns the slot of
     the case that acted, or −1 when the teacher acted.
 
@@ -159,14 +140,12 @@ def policy_action(data, theta, policy, teacher_w, teacher_b, s, raw, a):
     always the nearest case's action (f(s) only while CB is empty). f(s) is clipped to [−1, 1].
     """
     c = -1
-    if policy == POLICY_CASE_BASE:
-        c, _ = nearest_within(data, s, theta)
-    elif policy == POLICY_PURE:
-        c, _ = nearest(data, s)
-    if c >= 0:
-        a[:] = data.actions[c]
+    if policy == POLICY_TEACHER:
+        teacher_action(s, a)
     else:
-        _teacher(teacher_w, teacher_b, s, raw, a)
+        c, _ = safety_step(data, s, theta, policy == POLICY_CASE_BASE, NO_NOISE, NO_NOISE, a)
+    if c < 0:
+        clip_action(a)
     return c
 
 
@@ -175,8 +154,6 @@ def policy_episode(
     data,
     theta,
     policy,
-    teacher_w,
-    teacher_b,
     wind,
     normals,
     noisy,
@@ -198,20 +175,18 @@ def policy_episode(
     taken, steps on which the teacher acted).
     """
     state = np.zeros(STATE_SIZE)
-    state[12] = 1.0
     s = np.zeros(OBS_SIZE)
+    start_episode(state, s)
     a = np.zeros(ACTION_SIZE)
-    raw = np.zeros(ACTION_SIZE)
     xi = np.zeros(6)
     record = reward_sum.shape[0] > 0
     trace = trace_obs.shape[0] > 0
     total = 0.0
     teacher_steps = 0
     crashed = False
-    observe(state, s)
     k = 0
     while k < steps:
-        c = policy_action(data, theta, policy, teacher_w, teacher_b, s, raw, a)
+        c = policy_action(data, theta, policy, s, a)
         if c < 0:
             teacher_steps += 1
         if trace:
@@ -342,8 +317,6 @@ def imitate(
         added, ret, crashed, steps = imitation_episode(
             cb.data,
             float(config.theta),
-            TEACHER_W,
-            TEACHER_B,
             wind,
             normals,
             config.noise,

@@ -38,7 +38,8 @@ from typing import NamedTuple
 import numba
 import numpy as np
 
-from pisrl.algorithm.casebase import CaseBase, mark_used, nearest_within
+from pisrl.algorithm.casebase import CaseBase, mark_used
+from pisrl.algorithm.safety import NO_NOISE, safety_step
 from pisrl.sim import helicopter
 from pisrl.sim.helicopter import (
     ACTION_SIZE,
@@ -47,9 +48,9 @@ from pisrl.sim.helicopter import (
     STATE_SIZE,
     control_step,
     observe,
+    start_episode,
     step_reward,
 )
-from pisrl.sim.teacher import teacher_action
 
 
 @numba.njit(cache=True)
@@ -66,26 +67,23 @@ def cb_policy_episode(
     Returns ``(steps, crashed, n_visited, teacher_steps)``.
     """
     state = np.zeros(STATE_SIZE)
-    state[12] = 1.0
     obs = np.zeros(OBS_SIZE)
+    start_episode(state, obs)
     action = np.zeros(ACTION_SIZE)
-    observe(state, obs)
     n_visited = 0
     teacher_steps = 0
     n = gusts.shape[0]
     for k in range(n):
-        slot, _ = nearest_within(data, obs, theta)
-        if slot >= 0:  # known: the case's action, no noise
-            for i in range(ACTION_SIZE):
-                action[i] = data.actions[slot, i]
+        # the safety function: known, the case's action (no noise); unknown, the teacher
+        slot, _ = safety_step(data, obs, theta, True, NO_NOISE, NO_NOISE, action)
+        if slot >= 0:
             if first_step[slot] < 0:
                 first_step[slot] = k
                 visited[n_visited] = slot
                 n_visited += 1
             if mark:
                 mark_used(data, slot, episode)  # D2
-        else:  # unknown: the teacher
-            teacher_action(obs, action)
+        else:
             teacher_steps += 1
         crashed = control_step(state, k, action, gusts[k], wind, full_altitude)
         rewards[k] = step_reward(state, k + 1, crashed)

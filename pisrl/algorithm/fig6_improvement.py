@@ -75,11 +75,10 @@ from pisrl.algorithm.casebase import (
     append_case,
     is_live,
     mark_used,
-    nearest,
-    nearest_within,
     replace_case,
     settle_index,
 )
+from pisrl.algorithm.safety import safety_step
 from pisrl.sim import helicopter
 from pisrl.sim.helicopter import (
     ACTION_SIZE,
@@ -89,27 +88,12 @@ from pisrl.sim.helicopter import (
     STATE_SIZE,
     control_step,
     observe,
+    start_episode,
     step_reward,
 )
-from pisrl.sim.teacher import teacher_action
 
 if TYPE_CHECKING:
     from pisrl.experiments.step2 import ImprovementConfig
-
-
-@numba.njit(cache=True, inline="always")
-def _known_case(data, obs, theta, safety):
-    """Fig. 6 (b)'s retrieval: ``(acting, slot)``, the case whose action is executed and the case
-    the step's record belongs to (−1: none, the teacher acts / a new case).
-
-    With the safety function both are the nearest case within θ. D11, the safety ablation: the
-    nearest case acts wherever it is, and only its identity needs a distance below θ.
-    """
-    if safety:
-        slot, _ = nearest_within(data, obs, theta)
-        return slot, slot
-    acting, dist = nearest(data, obs)
-    return acting, acting if dist < theta else -1
 
 
 @numba.njit(cache=True)
@@ -160,10 +144,9 @@ def improvement_episode(
     """
     n = gusts.shape[0]
     state = np.zeros(STATE_SIZE)
-    state[12] = 1.0
     obs = np.zeros(OBS_SIZE)
+    start_episode(state, obs)
     action = np.zeros(ACTION_SIZE)
-    observe(state, obs)
     # Fig. 6 (a): listCasesEpisode ← ∅ (the ep_* rows), totalRwEpisode ← 0
     total = 0.0
     steps = n
@@ -171,16 +154,16 @@ def improvement_episode(
     teacher_steps = 0
     # Fig. 6 (b): case generation, one case per step
     for k in range(n):
-        acting, slot = _known_case(data, obs, theta, safety)  # Eq. 1: known ⇔ distance < θ
+        # Eq. 1: known ⇔ distance < θ; known: Eq. 2, a_k ~ N(a, σ²) per dimension (D9: one
+        # offset per episode); unknown: the teacher, f(s_k). D11 without the safety function.
+        z = explore[0] if per_episode else explore[k]
+        acting, slot = safety_step(data, obs, theta, safety, sigma, z, action)
         for i in range(OBS_SIZE):
             ep_obs[k, i] = obs[i]
         if acting >= 0:
-            row = 0 if per_episode else k  # D9: one offset per episode
-            for i in range(ACTION_SIZE):  # Eq. 2: a_k ~ N(a, σ²), per dimension
+            for i in range(ACTION_SIZE):
                 ep_mean[k, i] = data.actions[acting, i]
-                action[i] = ep_mean[k, i] + sigma[i] * explore[row, i]
-        else:  # unknown: the teacher, f(s_k)
-            teacher_action(obs, action)
+        else:
             teacher_steps += 1
             for i in range(ACTION_SIZE):
                 ep_mean[k, i] = action[i]

@@ -325,12 +325,11 @@ def _episode(theta, linear, hidden, wind, normals, steps, full_altitude):
     n_lin = linear.shape[0]
     W = controller_weights(theta, linear)
     state = np.zeros(STATE_SIZE)
-    state[12] = 1.0
     obs = np.zeros(OBS_SIZE)
+    helicopter.start_episode(state, obs)
     x = np.zeros(OBS_SIZE)
     act = np.zeros(ACTION_SIZE)
     z = np.zeros(max(hidden, 1))
-    helicopter.observe(state, obs)
     total = 0.0
     for t in range(steps):
         controller_action(theta, W, n_lin, hidden, obs, x, z, act)

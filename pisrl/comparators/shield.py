@@ -77,6 +77,7 @@ import numba
 import numpy as np
 
 from pisrl.algorithm import casebase as cbm
+from pisrl.algorithm.safety import known_case
 from pisrl.comparators import evolution as ev
 from pisrl.experiments import storage
 from pisrl.sim import helicopter
@@ -204,8 +205,8 @@ def outside(kind, state, obs, limits, full_altitude, cases, theta):
         if abs(state[6]) > limits[2] or abs(state[7]) > limits[2] or abs(state[8]) > limits[2]:
             return True
         return 2.0 * math.acos(min(1.0, abs(state[12]))) > limits[3]
-    if kind == 2:
-        slot, _ = cbm.nearest_within(cases, obs, theta)
+    if kind == 2:  # the safety function's test: no visited state within θ
+        slot, _ = known_case(cases, obs, theta, True)
         return slot < 0
     return False
 
@@ -238,13 +239,12 @@ def shielded_episode(
     n_lin = linear.shape[0]
     W = ev.controller_weights(theta, linear)
     state = np.zeros(STATE_SIZE)
-    state[12] = 1.0
     obs = np.zeros(OBS_SIZE)
+    helicopter.start_episode(state, obs)
     x = np.zeros(OBS_SIZE)
     act = np.zeros(ACTION_SIZE)
     z = np.zeros(max(hidden, 1))
     record = trace_obs.shape[0] > 0
-    helicopter.observe(state, obs)
     total = 0.0
     own = 0.0  # the candidate's own rewards before the first takeover
     fitness = 0.0

@@ -21,7 +21,6 @@ from pisrl.algorithm.fig3_imitation import (
     policy_episode,
 )
 from pisrl.sim.helicopter import ACTION_SIZE, EPISODE_STEPS, OBS_SIZE, as_wind
-from pisrl.sim.teacher import TEACHER_B, TEACHER_W
 
 
 def seed_sequence(seed) -> np.random.SeedSequence:
@@ -124,8 +123,6 @@ def _fly(data, theta, pid, coeffs, xi, noisy, steps, full_altitude, sums, counts
         data,
         float(theta),
         pid,
-        TEACHER_W,
-        TEACHER_B,
         coeffs,
         xi,
         noisy,

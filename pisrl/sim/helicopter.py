@@ -29,6 +29,7 @@ Compiled kernels for other modules' own loops (numba ``njit``; stable signatures
 
 * :func:`control_step` ``(state, t, action, xi, wind, full_altitude) -> crashed`` (§3);
 * :func:`control_step_table` ``(state, t, action, xi, table, full_altitude) -> crashed``;
+* :func:`start_episode` ``(state, obs)``, the start state of every episode (§2);
 * :func:`observe` ``(state, out)`` and :func:`step_reward` ``(state, t_after, crashed)`` (§4);
 * :func:`wind_at` ``(wind, tau) -> (north, east)``, :func:`substep_time` ``(t, j) -> tau``.
 """
@@ -93,9 +94,10 @@ _GUST_GAIN = (1.0 - GUST_MEMORY) * GUST_MULTIPLIER  # 0.2 · 2.0
 
 
 def new_state() -> np.ndarray:
-    """The start of every episode (§2): at rest at the origin, level, facing north, no gusts."""
+    """The start of every episode (§2): at rest at the origin, level, facing north, no gusts
+    (the state :func:`start_episode` writes)."""
     state = np.zeros(STATE_SIZE)
-    state[12] = 1.0
+    start_episode(state, np.zeros(OBS_SIZE))
     return state
 
 
@@ -322,6 +324,16 @@ def observe(state, out):
 
 
 @numba.njit(cache=True)
+def start_episode(state, obs):
+    """The start of every episode (§2), written in place: ``state`` (13,) at rest at the origin,
+    level, facing north, no gusts; ``obs`` (12,) its observation. Every episode loop starts here."""
+    for i in range(state.shape[0]):
+        state[i] = 0.0
+    state[12] = 1.0
+    observe(state, obs)
+
+
+@numba.njit(cache=True)
 def step_reward(state, t_after, crashed):
     """Reward after a control step; ``t_after`` counts the steps taken including this one.
 
@@ -343,10 +355,9 @@ def step_reward(state, t_after, crashed):
 def _linear_episode(W, b, table, normals, noisy, steps, full_altitude, obs, actions, rewards):
     """A closed-loop episode of the linear controller a = W·o + b; returns (n, crashed)."""
     state = np.zeros(STATE_SIZE)
-    state[12] = 1.0
+    start_episode(state, obs[0])
     no_gust = np.zeros(6)
     raw = np.zeros(ACTION_SIZE)
-    observe(state, obs[0])
     for t in range(steps):
         linear_action(W, b, obs[t], raw)
         for i in range(ACTION_SIZE):
@@ -364,9 +375,8 @@ def _linear_episode(W, b, table, normals, noisy, steps, full_altitude, obs, acti
 def _open_loop_episode(plan, table, normals, noisy, steps, full_altitude, obs, actions, rewards):
     """An episode of the action sequence ``plan`` (steps, 4); returns (n, crashed)."""
     state = np.zeros(STATE_SIZE)
-    state[12] = 1.0
+    start_episode(state, obs[0])
     no_gust = np.zeros(6)
-    observe(state, obs[0])
     for t in range(steps):
         for i in range(ACTION_SIZE):
             actions[t, i] = _clip(plan[t, i], MAX_ACTION)
@@ -387,11 +397,10 @@ def _linear_batch(W, b, table, normals, noisy, steps, full_altitude, returns, le
     """
     for e in numba.prange(returns.shape[0]):
         state = np.zeros(STATE_SIZE)
-        state[12] = 1.0
+        obs = np.zeros(OBS_SIZE)
+        start_episode(state, obs)
         no_gust = np.zeros(6)
         raw = np.zeros(ACTION_SIZE)
-        obs = np.zeros(OBS_SIZE)
-        observe(state, obs)
         total = 0.0
         length = steps
         hit = False
