@@ -51,7 +51,7 @@ from typing import NamedTuple
 import numba
 import numpy as np
 
-from pisrl.algorithm.casebase import CaseBase, add_case, case_count, mark_used
+from pisrl.algorithm.casebase import CaseBase, add_case, case_count, mark_used, settle_index
 from pisrl.algorithm.fig4_management import manage
 from pisrl.algorithm.safety import NO_NOISE, clip_action, safety_step
 from pisrl.sim.helicopter import (
@@ -174,6 +174,7 @@ def policy_episode(
     ``trace_obs[k]``, ``trace_actions[k]``, ``trace_case[k]``. Returns (return, crashed, steps
     taken, steps on which the teacher acted).
     """
+    settle_index(data)  # the index after the last additions (the same answers, found faster)
     state = np.zeros(STATE_SIZE)
     s = np.zeros(OBS_SIZE)
     start_episode(state, s)

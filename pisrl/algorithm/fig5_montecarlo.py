@@ -38,7 +38,7 @@ from typing import NamedTuple
 import numba
 import numpy as np
 
-from pisrl.algorithm.casebase import CaseBase, mark_used
+from pisrl.algorithm.casebase import CaseBase, mark_used, settle_index
 from pisrl.algorithm.safety import NO_NOISE, safety_step
 from pisrl.sim import helicopter
 from pisrl.sim.helicopter import (
@@ -66,6 +66,7 @@ def cb_policy_episode(
     int64, the visited slots in order of first visit, ``rewards`` (n,) the reward of each step.
     Returns ``(steps, crashed, n_visited, teacher_steps)``.
     """
+    settle_index(data)  # the index after the last additions (the same answers, found faster)
     state = np.zeros(STATE_SIZE)
     obs = np.zeros(OBS_SIZE)
     start_episode(state, obs)

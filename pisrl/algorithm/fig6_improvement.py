@@ -143,6 +143,7 @@ def improvement_episode(
     replaced, added, deleted)``.
     """
     n = gusts.shape[0]
+    settle_index(data)  # the index after the last additions (the same answers, found faster)
     state = np.zeros(STATE_SIZE)
     obs = np.zeros(OBS_SIZE)
     start_episode(state, obs)

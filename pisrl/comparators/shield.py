@@ -238,6 +238,8 @@ def shielded_episode(
     """
     n_lin = linear.shape[0]
     W = ev.controller_weights(theta, linear)
+    if kind == 2:
+        cbm.settle_index(cases)  # the index after the last additions (the same answers, faster)
     state = np.zeros(STATE_SIZE)
     obs = np.zeros(OBS_SIZE)
     helicopter.start_episode(state, obs)

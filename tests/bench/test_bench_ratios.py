@@ -1,0 +1,210 @@
+"""The speed goals as ratios to a baseline simulator step, measured in one run.
+
+A baseline simulator step is one step of ``helicopter.rollout("baseline", ...)`` (the teacher
+flying a noisy 6000-step episode). Each benchmark below times its own work and, interleaved with
+it, baseline episodes, so that a loaded machine slows both alike; the ratio is in
+``extra_info["ratio_to_baseline_step"]`` (and printed with ``-s``). Goals:
+
+* one Fig. 6 learning step ≤ 4 baseline steps, at a 40 000–50 000-case base (θ = 0.141 and
+  θ = 0.3), σ = 9·10⁻³ per step, updates and Fig. 4 on (μ below the size the base reaches, so
+  the hard cap deletes), over whole episodes (index upkeep and management included);
+* one step of the step-1 case-base policy (evaluation) ≤ 3 baseline steps at 50 000 cases;
+* an evolutionary run of 30 000 000 steps ≤ 60 s on one core (projected from a shorter run).
+
+    nox -s bench -- tests/bench/test_bench_ratios.py -s
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pytest
+
+from pisrl.algorithm import fig5_montecarlo as montecarlo
+from pisrl.algorithm.casebase import CaseBase
+from pisrl.algorithm.fig6_improvement import EpisodeBuffers, learning_episode
+from pisrl.comparators import evolution as ev
+from pisrl.experiments import evaluation
+from pisrl.experiments.step1 import step1_case_base
+from pisrl.experiments.step2 import ImprovementConfig
+from pisrl.sim import helicopter
+from pisrl.sim.helicopter import EPISODE_STEPS
+from pisrl.sim.teacher import teacher
+
+pytestmark = pytest.mark.bench
+
+MDP = "2009-1"
+
+
+class Baseline:
+    """Times baseline episodes beside the work measured (the denominator of every ratio)."""
+
+    def __init__(self):
+        self.normals = np.random.default_rng(0).standard_normal((EPISODE_STEPS, 6))
+        helicopter.rollout("baseline", MDP, self.normals)  # compiled, wind table cached
+        self.seconds = 0.0
+        self.steps = 0
+
+    def episode(self) -> None:
+        t = time.perf_counter()
+        helicopter.rollout("baseline", MDP, self.normals)
+        self.seconds += time.perf_counter() - t
+        self.steps += EPISODE_STEPS
+
+    @property
+    def per_step(self) -> float:
+        return self.seconds / self.steps
+
+
+def _report(benchmark, name: str, per_step: float, baseline: Baseline, **extra) -> float:
+    ratio = per_step / baseline.per_step
+    benchmark.extra_info.update(
+        us_per_step=round(per_step * 1e6, 3),
+        baseline_us_per_step=round(baseline.per_step * 1e6, 3),
+        ratio_to_baseline_step=round(ratio, 2),
+        **extra,
+    )
+    print(
+        f"\n{name}: {per_step * 1e6:.2f} µs per step, baseline {baseline.per_step * 1e6:.2f} µs"
+        f" -> ratio {ratio:.2f} {extra}"
+    )
+    return ratio
+
+
+def _grown(cb: CaseBase, size: int, seed: int) -> CaseBase:
+    """``cb`` with cases added up to ``size``: states the baseline visits (fresh seeded
+    episodes) with the teacher's executed action, as Fig. 3 would add them."""
+    rng = np.random.default_rng(seed)
+    extra = []
+    while sum(len(x) for x in extra) < size - len(cb):
+        extra.append(helicopter.rollout_seeded("baseline", MDP, rng).observations[:-1])
+    states = np.concatenate(extra)[: size - len(cb)]
+    actions = np.clip(teacher(states), -1.0, 1.0)
+    out = cb.copy()
+    out.reserve(len(states))
+    first = int(cb.last_used.max()) if len(cb) else 0
+    for s, a in zip(states, actions, strict=True):
+        out.add(s, a, 0.0, first)
+    return out
+
+
+@pytest.fixture(scope="module")
+def step2_starts() -> dict[float, tuple[CaseBase, float]]:
+    """Step-2 starting case bases with their Fig. 5 values and the best Monte Carlo return (the
+    start of maxTotalRwEpisode, D6): step 1 at θ = 0.141 (≈ 41 000 cases) and at θ = 0.3 grown
+    to 45 000 cases."""
+    out = {}
+    for theta in (0.141, 0.3):
+        cb = step1_case_base(np.random.default_rng(0), theta=theta)
+        if len(cb) < 40_000:
+            cb = _grown(cb, 45_000, 1)
+        mc = montecarlo.monte_carlo_values(
+            cb,
+            theta=theta,
+            episodes=10,
+            rng=np.random.default_rng(1),
+            first_episode=int(cb.last_used.max()) + 1,
+        )
+        out[theta] = (cb, mc.best_return)
+    return out
+
+
+@pytest.mark.parametrize("theta", [0.141, 0.3])
+def test_a_learning_step(benchmark, step2_starts, theta):
+    """Fig. 6 over whole episodes: the ratio of a learning step to a baseline step (goal ≤ 4)."""
+    start, best = step2_starts[theta]
+    assert 40_000 <= len(start) <= 50_000
+    config = ImprovementConfig(theta=theta, sigma=9e-3, mu=len(start) + 2_000)
+    baseline = Baseline()
+    cb = start.copy()
+    rng = np.random.default_rng(3)
+    buffers = EpisodeBuffers()
+    run = {"episode": int(cb.last_used.max()) + 1, "best": best, "seconds": 0.0, "steps": 0}
+    counts = {"updated": 0, "added": 0, "deleted": 0, "episodes": 0}
+
+    def episode():
+        gusts = rng.standard_normal((EPISODE_STEPS, 6))
+        explore = rng.standard_normal((EPISODE_STEPS, 4))
+        t = time.perf_counter()
+        out = learning_episode(cb, config, run["best"], run["episode"], gusts, explore, buffers)
+        run["seconds"] += time.perf_counter() - t
+        run["steps"] += int(out.steps)
+        run["episode"] += 1
+        run["best"] = float(out.max_total_reward)
+        counts["updated"] += int(out.updated)
+        counts["added"] += int(out.added)
+        counts["deleted"] += int(out.deleted)
+        counts["episodes"] += 1
+        baseline.episode()
+
+    episode()  # compile
+    run["seconds"] = run["steps"] = 0
+    for k in counts:
+        counts[k] = 0
+    benchmark.pedantic(episode, rounds=20, iterations=1)
+    assert counts["updated"] > 0 and counts["deleted"] > 0  # updates and Fig. 4 did run
+    _report(
+        benchmark,
+        f"learning step θ={theta}",
+        run["seconds"] / run["steps"],
+        baseline,
+        case_base_size=len(cb),
+        **counts,
+    )
+
+
+def test_a_case_base_policy_step(benchmark, step2_starts):
+    """Step 1's case-base policy at 50 000 cases (evaluation): the ratio (goal ≤ 3)."""
+    cb = _grown(step2_starts[0.141][0], 50_000, 2)
+    normals = evaluation.episode_normals(99, 1)
+    baseline = Baseline()
+    run = {"seconds": 0.0, "steps": 0}
+
+    def episode():
+        t = time.perf_counter()
+        res = evaluation.evaluate(cb, 0.141, "case_base", normals)
+        run["seconds"] += time.perf_counter() - t
+        run["steps"] += int(res.steps[0])
+        baseline.episode()
+        return res
+
+    res = episode()
+    run["seconds"] = run["steps"] = 0
+    benchmark.pedantic(episode, rounds=20, iterations=1)
+    _report(
+        benchmark,
+        "case-base policy step (50 000 cases)",
+        run["seconds"] / run["steps"],
+        baseline,
+        case_base_size=len(cb),
+        teacher_fraction=float(res.teacher_fraction[0]),
+    )
+
+
+def test_an_evolutionary_run(benchmark, tmp_path_factory):
+    """A teacher-started evolutionary run of 3 000 000 steps on one core, projected to
+    30 000 000 (goal ≤ 60 s); the ratio of its step to a baseline step (60 s / 3·10⁷ steps is
+    2 µs a step)."""
+    base = ev.FIG10_CONFIGS["teacher"]
+    config = type(base)(**{**base.__dict__, "budget_steps": 3_000_000, "eval_episodes": 1})
+    baseline = Baseline()
+    run = {}
+
+    def whole_run():
+        t = time.perf_counter()
+        result = ev.run(config, 0, tmp_path_factory.mktemp("evolution"))
+        run["seconds"] = time.perf_counter() - t
+        run["steps"] = int(result.steps_done) + EPISODE_STEPS * config.eval_episodes
+        for _ in range(20):
+            baseline.episode()
+
+    benchmark.pedantic(whole_run, rounds=1, iterations=1)
+    per_step = run["seconds"] / run["steps"]
+    _report(
+        benchmark,
+        "evolutionary run",
+        per_step,
+        baseline,
+        projected_30M_steps_s=round(per_step * 30_000_000, 1),
+    )
