@@ -263,6 +263,47 @@ def _box_bound(lo, hi, node, s):
     return acc
 
 
+#: The search's pruning reads the first ``_HEAD`` dimensions first: the helicopter's velocities
+#: and positions, which carry most of an Eq. 1 distance between the states a trajectory visits.
+_HEAD = 6
+
+
+@numba.njit(cache=True, inline="always")
+def _head_box_bound(lo, hi, node, s):
+    """A lower bound of :func:`_box_bound`: its sum over the first ``_HEAD`` dimensions only.
+
+    The terms are the same and non-negative and the sum runs in the same order, so rounding
+    (monotonic) keeps it ≤ the whole bound, hence ≤ the squared distance of every case in the node:
+    pruning on it is exact. Half the work per node, nearly the same pruning."""
+    acc = 0.0
+    for i in range(min(_HEAD, s.shape[0])):
+        x = s[i]
+        d = max(max(lo[node, i] - x, x - hi[node, i]), 0.0)
+        acc += d * d
+    return acc
+
+
+@numba.njit(cache=True, inline="always")
+def _sq_dist_below(points, row, s, best):
+    """:func:`_sq_dist` when it is ≤ ``best``; otherwise some value > ``best``, found sooner.
+
+    The sum runs in the same order as :func:`_sq_dist` and adds non-negative terms, which rounding
+    keeps monotonic: a partial sum above ``best`` after the first ``_HEAD`` dimensions proves the
+    whole one is, and most cases that cannot win stop there."""
+    n = s.shape[0]
+    head = min(_HEAD, n)
+    acc = 0.0
+    for i in range(head):
+        d = points[row, i] - s[i]
+        acc += d * d
+    if acc > best:
+        return acc
+    for i in range(head, n):
+        d = points[row, i] - s[i]
+        acc += d * d
+    return acc
+
+
 @numba.njit(cache=True)
 def _search(data, s, bound):
     """The case nearest to ``s`` among those with squared distance ≤ ``bound`` (ties: smaller id).
@@ -291,7 +332,7 @@ def _search(data, s, bound):
         if cid < 0:
             continue
         slot = buf_slot[j]
-        d = _sq_dist(states, slot, s)
+        d = _sq_dist_below(states, slot, s, best)
         if d < best or (d == best and cid < best_id):
             best = d
             best_slot = slot
@@ -309,7 +350,7 @@ def _search(data, s, bound):
         stack_node = data.stack_node
         stack_bound = data.stack_bound
         stack_node[0] = 0
-        stack_bound[0] = _box_bound(lo, hi, 0, s)
+        stack_bound[0] = _head_box_bound(lo, hi, 0, s)
         top = 1
         while top > 0:
             top -= 1
@@ -322,14 +363,14 @@ def _search(data, s, bound):
                     cid = tree_id[j]
                     if cid < 0:
                         continue
-                    d = _sq_dist(points, j, s)
+                    d = _sq_dist_below(points, j, s, best)
                     if d < best or (d == best and cid < best_id):
                         best = d
                         best_slot = tree_slot[j]
                         best_id = cid
                 continue
-            b_left = _box_bound(lo, hi, left, s)
-            b_right = _box_bound(lo, hi, left + 1, s)
+            b_left = _head_box_bound(lo, hi, left, s)
+            b_right = _head_box_bound(lo, hi, left + 1, s)
             # Push the farther child first so that the nearer one is searched first.
             if b_left <= b_right:
                 near, b_near, far, b_far = left, b_left, left + 1, b_right
