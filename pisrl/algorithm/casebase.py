@@ -61,8 +61,15 @@ nearer child first and prunes a node only when its box's lower bound is *strictl
 best distance so far, so that every case tied with the best is still seen and the smallest id wins.
 The bound is exact in floating point: per dimension |q − box| ≤ |q − p| holds after rounding
 (rounding is monotonic) and the squared terms are summed in the same order as the distances. The
-search is therefore exactly the brute force of Eq. 1 (``tests/test_casebase.py`` proves it with
-hypothesis).
+box bound sums only the first six dimensions (the helicopter's velocities and positions, most of
+an Eq. 1 distance between visited states), a prefix of that same sum and so still a lower bound;
+a case's distance is abandoned after those six once it exceeds the best (the rest can only add).
+The search is therefore exactly the brute force of Eq. 1 (``tests/test_casebase.py`` proves it
+with hypothesis).
+
+A batch of additions that no query interrupts (Fig. 6 (d)) uses :func:`append_case` and then
+:func:`settle_index` once, and every kernel that flies with a case base settles its index before
+its first query, so that no episode brute-forces a buffer of hundreds of recent cases.
 
 Measured (``tests/bench/test_bench_casebase.py``, 2-core VM, states the baseline visits on 2009
 MDP 1): one query ≈ 2.8 / 5.0 / 8.8 µs at 1 000 / 10 000 / 50 000 cases (brute force: 7 / 75 µs

@@ -7,7 +7,8 @@ it, baseline episodes, so that a loaded machine slows both alike; the ratio is i
 
 * one Fig. 6 learning step ≤ 4 baseline steps, at a 40 000–50 000-case base (θ = 0.141 and
   θ = 0.3), σ = 9·10⁻³ per step, updates and Fig. 4 on (μ below the size the base reaches, so
-  the hard cap deletes), over whole episodes (index upkeep and management included);
+  the hard cap deletes; Θ wide enough that many episodes update), over whole episodes (index
+  upkeep and management included);
 * one step of the step-1 case-base policy (evaluation) ≤ 3 baseline steps at 50 000 cases;
 * an evolutionary run of 30 000 000 steps ≤ 60 s on one core (projected from a shorter run).
 
@@ -115,7 +116,10 @@ def test_a_learning_step(benchmark, step2_starts, theta):
     """Fig. 6 over whole episodes: the ratio of a learning step to a baseline step (goal ≤ 4)."""
     start, best = step2_starts[theta]
     assert 40_000 <= len(start) <= 50_000
-    config = ImprovementConfig(theta=theta, sigma=9e-3, mu=len(start) + 2_000)
+    # Θ widened from 1825 so that test (d) passes in most episodes at both θ (at θ = 0.3 the noisy
+    # episodes return ≈ 7000 less than the best Monte Carlo episode): the costly case, with
+    # additions, replacements, Fig. 4 deletions and an index rebuild in most episodes.
+    config = ImprovementConfig(theta=theta, sigma=9e-3, Theta=10_000.0, mu=len(start) + 2_000)
     baseline = Baseline()
     cb = start.copy()
     rng = np.random.default_rng(3)
