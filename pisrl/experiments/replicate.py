@@ -111,6 +111,22 @@ PROFILES = {
         step2={"budget_steps": 6_000_000, "eval_episodes": 100},
         evolution={"budget_steps": 6_000_000, "eval_episodes": 100, "final_episodes": 100},
     ),
+    "quick": Profile(
+        name="quick",
+        description="the paper profile's figures and budgets with 3 seeds per learner, 1 per "
+        "ablation and per other MDP: a first look in a few minutes on two cores",
+        eval_episodes=100,
+        baseline_mdps=ALL_MDPS,
+        seeds=3,
+        curve_runs=2,
+        budget_steps=6_000_000,
+        ablation_seeds=1,
+        mdp_seeds=1,
+        step1={"eval_episodes": 100},
+        step2={"budget_steps": 6_000_000, "eval_episodes": 100},
+        evolution={"budget_steps": 6_000_000, "eval_episodes": 100, "final_episodes": 100},
+        default_out="figures-quick",  # relative to the cache folder
+    ),
     "smoke": Profile(
         name="smoke",
         description="every figure and the table at toy size, for CI (under two minutes on two "
@@ -187,6 +203,59 @@ def compute_evolution(config: dict, seed: int, out_dir: Path, inputs: dict, prog
     from pisrl.comparators import evolution
 
     evolution.run(evolution.EvolutionConfig.from_dict(config), seed, out_dir, progress=progress)
+
+
+#: Seconds of one core per unit of cost (a simulator step) for each kind of unit, measured on
+#: a 2-core x86-64 machine; :func:`estimate` prefers the rates of the units the cache holds.
+SECONDS_PER_STEP = {
+    "baseline": 0.4e-6,
+    "step1": 2.0e-6,
+    "step2": 12e-6,
+    "evolution": 3e-6,
+    "shield": 4e-6,
+}
+
+
+def estimate(plan: Plan, names: Sequence[str], workers: int) -> dict:
+    """The plan's cost before computing: for the units of ``names`` still to compute, their
+    simulator steps and the seconds of work they should take, per kind and in all, and the wall
+    time on ``workers`` parallel workers (the work divided among them, at least the longest unit).
+
+    Each kind's rate (seconds per simulator step) is measured from the finished units of that
+    kind in the cache (their ``timing.json``) when there are any, else :data:`SECONDS_PER_STEP`.
+    """
+    todo = [n for n in plan.subset(names) if not plan.is_complete(n)]
+    done_time: dict[str, float] = {}
+    done_cost: dict[str, float] = {}
+    for n in plan.subset(names):
+        if n in todo:
+            continue
+        with contextlib.suppress(OSError, ValueError, KeyError, TypeError):
+            wall = float(storage.read_json(plan.folder(n) / "timing.json")["wall_time_s"])
+            kind = plan.units[n].kind
+            done_time[kind] = done_time.get(kind, 0.0) + wall
+            done_cost[kind] = done_cost.get(kind, 0.0) + plan.units[n].cost
+    kinds: dict[str, dict] = {}
+    longest = 0.0
+    for n in todo:
+        u = plan.units[n]
+        measured = done_cost.get(u.kind, 0.0) > 0
+        rate = done_time[u.kind] / done_cost[u.kind] if measured else None
+        rate = rate or SECONDS_PER_STEP.get(u.kind, max(SECONDS_PER_STEP.values()))
+        k = kinds.setdefault(u.kind, {"units": 0, "steps": 0.0, "seconds": 0.0})
+        k["units"] += 1
+        k["steps"] += u.cost
+        k["seconds"] += u.cost * rate
+        k["rate"] = "measured" if measured else "default"
+        longest = max(longest, u.cost * rate)
+    work = sum(k["seconds"] for k in kinds.values())
+    return {
+        "units": len(todo),
+        "steps": sum(k["steps"] for k in kinds.values()),
+        "work_s": work,
+        "wall_s": max(work / max(1, workers), longest),
+        "kinds": kinds,
+    }
 
 
 def _has(module: str, *attrs: str) -> bool:
@@ -596,6 +665,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         for n in plan.subset(wanted):
             state = "done" if plan.is_complete(n) else "to do"
             _say(f"{state:6} {n:34} {plan.keys[n]}  {plan.folder(n).relative_to(plan.cache)}")
+        cost = estimate(plan, wanted, opts.jobs)
+        _say(
+            f"to compute: {cost['units']} unit(s), {cost['steps']:.3g} simulator steps, about "
+            f"{pipeline.format_duration(cost['work_s'])} of work, "
+            f"{pipeline.format_duration(cost['wall_s'])} on {opts.jobs} worker(s) (estimate)"
+        )
         return 0
 
     if opts.mode != "draw":
@@ -614,6 +689,19 @@ def main(argv: Sequence[str] | None = None) -> int:
         previous = storage.read_json(index_path).get("last_compute") or {}
 
     if opts.mode != "draw":
+        workers = opts.jobs if opts.scheduler is None else None
+        cost = estimate(plan, wanted, workers or 1)
+        if cost["units"]:
+            per_kind = ", ".join(
+                f"{k} {v['units']}" for k, v in sorted(cost["kinds"].items(), key=lambda kv: kv[0])
+            )
+            where = f"on {workers} worker(s)" if workers else "on one worker (a cluster: less)"
+            _say(
+                f"plan: {cost['units']} unit(s) to compute ({per_kind}), "
+                f"{cost['steps']:.3g} simulator steps, about "
+                f"{pipeline.format_duration(cost['work_s'])} of work: "
+                f"{pipeline.format_duration(cost['wall_s'])} {where} (estimate)"
+            )
         if opts.scheduler is not None:
             executor = pipeline.DaskExecutor(opts.scheduler, timeout_s=opts.scheduler_timeout_s)
         else:
