@@ -666,10 +666,11 @@ def main(argv: Sequence[str] | None = None) -> int:
             state = "done" if plan.is_complete(n) else "to do"
             _say(f"{state:6} {n:34} {plan.keys[n]}  {plan.folder(n).relative_to(plan.cache)}")
         cost = estimate(plan, wanted, opts.jobs)
-        _say(
+        print(  # on stderr: stdout is the list, a line per unit
             f"to compute: {cost['units']} unit(s), {cost['steps']:.3g} simulator steps, about "
             f"{pipeline.format_duration(cost['work_s'])} of work, "
-            f"{pipeline.format_duration(cost['wall_s'])} on {opts.jobs} worker(s) (estimate)"
+            f"{pipeline.format_duration(cost['wall_s'])} on {opts.jobs} worker(s) (estimate)",
+            file=sys.stderr,
         )
         return 0
 
