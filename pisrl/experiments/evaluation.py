@@ -156,22 +156,16 @@ def evaluate(
     noise-free episodes. The case base is not changed."""
     pid = _check_policy(policy)
     data = _policy_data(case_base, pid)
-    coeffs = as_wind(wind)
     xi, noisy = _check_normals(normals, steps, episodes)
+    return _fly_all(data, theta, pid, as_wind(wind), xi, noisy, steps, full_altitude)
+
+
+def _fly_all(data, theta, pid, coeffs, xi, noisy, steps, full_altitude, sums=None, counts=None):
+    """One episode per row of ``xi``; ``sums``/``counts`` (C,) collect Fig. 8's per-case rewards."""
+    sums = _NO_REWARDS if sums is None else sums
+    counts = _NO_REWARDS if counts is None else counts
     rows = [
-        _fly(
-            data,
-            theta,
-            pid,
-            coeffs,
-            xi[e],
-            noisy,
-            steps,
-            full_altitude,
-            _NO_REWARDS,
-            _NO_REWARDS,
-            None,
-        )
+        _fly(data, theta, pid, coeffs, xi[e], noisy, steps, full_altitude, sums, counts, None)
         for e in range(xi.shape[0])
     ]
     returns, crashed, n, teacher_steps = (np.array(c) for c in zip(*rows, strict=True))
@@ -220,30 +214,12 @@ def case_rewards(
     collect, per case, the immediate rewards received on the steps on which it acted (the
     variant of Fig. 5 the paper describes: immediate rewards instead of returns)."""
     data = _policy_data(case_base, POLICY_CASE_BASE)
-    coeffs = as_wind(wind)
     xi, noisy = _check_normals(normals, steps, None)
     cap = data.ids.shape[0]
     sums = np.zeros(cap)
     counts = np.zeros(cap)
-    rows = [
-        _fly(
-            data,
-            theta,
-            POLICY_CASE_BASE,
-            coeffs,
-            xi[e],
-            noisy,
-            steps,
-            full_altitude,
-            sums,
-            counts,
-            None,
-        )
-        for e in range(xi.shape[0])
-    ]
-    returns, crashed, n, teacher_steps = (np.array(c) for c in zip(*rows, strict=True))
-    ev = Evaluation(
-        returns.astype(float), crashed.astype(bool), n.astype(np.int64), teacher_steps / n
+    ev = _fly_all(
+        data, theta, POLICY_CASE_BASE, as_wind(wind), xi, noisy, steps, full_altitude, sums, counts
     )
     slots = case_base.slots
     return CaseRewards(case_base.states, sums[slots], counts[slots].astype(np.int64)), ev

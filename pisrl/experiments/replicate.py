@@ -35,7 +35,7 @@ import tempfile
 import time
 from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -93,38 +93,33 @@ class Profile:
 
 ALL_MDPS = tuple(f"{y}-{i}" for y in (2009, 2008) for i in range(10))
 
+#: The paper's scale.
+PAPER = Profile(
+    name="paper",
+    description="the paper's scale: 100-episode evaluations, 6 000 000-step learning runs, "
+    "10 seeds per learner (the first 2 drawn in Fig. 10), 5 per ablation and 3 per other MDP",
+    eval_episodes=100,
+    baseline_mdps=ALL_MDPS,
+    seeds=10,
+    curve_runs=2,
+    budget_steps=6_000_000,
+    ablation_seeds=5,
+    mdp_seeds=3,
+    step1={"eval_episodes": 100},
+    step2={"budget_steps": 6_000_000, "eval_episodes": 100},
+    evolution={"budget_steps": 6_000_000, "eval_episodes": 100, "final_episodes": 100},
+)
+
 PROFILES = {
-    "paper": Profile(
-        name="paper",
-        description="the paper's scale: 100-episode evaluations, 6 000 000-step learning runs, "
-        "10 seeds per learner but 4 for PI-SRL's step 2 (the first 2 drawn in Fig. 10), 2 per "
-        "ablation and 1 per other MDP: what fits in well under an hour on two cores",
-        eval_episodes=100,
-        baseline_mdps=ALL_MDPS,
-        seeds=10,
-        curve_runs=2,
-        budget_steps=6_000_000,
-        step2_seeds=4,
-        ablation_seeds=2,
-        mdp_seeds=1,
-        step1={"eval_episodes": 100},
-        step2={"budget_steps": 6_000_000, "eval_episodes": 100},
-        evolution={"budget_steps": 6_000_000, "eval_episodes": 100, "final_episodes": 100},
-    ),
-    "quick": Profile(
+    "paper": PAPER,
+    "quick": replace(
+        PAPER,
         name="quick",
         description="the paper profile's figures and budgets with 3 seeds per learner, 1 per "
         "ablation and per other MDP: a first look in a few minutes on two cores",
-        eval_episodes=100,
-        baseline_mdps=ALL_MDPS,
         seeds=3,
-        curve_runs=2,
-        budget_steps=6_000_000,
         ablation_seeds=1,
         mdp_seeds=1,
-        step1={"eval_episodes": 100},
-        step2={"budget_steps": 6_000_000, "eval_episodes": 100},
-        evolution={"budget_steps": 6_000_000, "eval_episodes": 100, "final_episodes": 100},
         default_out="figures-quick",  # relative to the cache folder
     ),
     "smoke": Profile(
