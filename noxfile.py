@@ -1,4 +1,4 @@
-"""Nox sessions for pisrl: tests, benchmarks, lint, citation, and the figures.
+"""Nox sessions for pisrl: tests, benchmarks, lint, citation, the figures, and the docs.
 
 Every session builds its own virtual environment from the interpreter that runs
 nox (Python >= 3.11); nox never downloads an interpreter.
@@ -10,9 +10,10 @@ nox (Python >= 3.11); nox never downloads an interpreter.
     nox -s citation   # validate CITATION.cff against the CFF 1.2.0 schema
     nox -s figures    # the main job: rebuild the paper's figures
     nox -s smoke      # the figures pipeline at smoke-test size (for CI)
+    nox -s docs       # build docs/ to HTML (Sphinx + MyST), warnings as errors
 
-Arguments after ``--`` go to pytest or to ``python -m pisrl.experiments.replicate``,
-e.g. ``nox -s tests -- -x -k teacher``.
+Arguments after ``--`` go to pytest, to ``python -m pisrl.experiments.replicate`` or to
+``sphinx-build``, e.g. ``nox -s tests -- -x -k teacher``.
 """
 
 from __future__ import annotations
@@ -112,3 +113,24 @@ def figures(session: nox.Session) -> None:
 def smoke(session: nox.Session) -> None:
     """The figures pipeline with ``--profile smoke``: small and quick, for CI."""
     _replicate(session, "--profile", "smoke")
+
+
+@nox.session(python=PYTHON)
+def docs(session: nox.Session) -> None:
+    """Build ``docs/`` to HTML in ``docs/_build/html``: Sphinx with MyST, autodoc of the package.
+
+    Warnings are errors (``-W``), and ``--keep-going`` reports all of them in one run. The
+    figure pages show the committed images of ``paper_figures/`` and include its verdict table.
+    """
+    session.install(".[docs]")
+    session.run(
+        "sphinx-build",
+        "-b",
+        "html",
+        "-W",
+        "--keep-going",
+        "-q",
+        str(ROOT / "docs"),
+        str(ROOT / "docs" / "_build" / "html"),
+        *session.posargs,
+    )
