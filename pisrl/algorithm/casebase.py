@@ -57,7 +57,7 @@ The query is a depth-first branch-and-bound that starts from the previous query'
 *hint*: states along a trajectory are close, so its distance is already a tight bound), visits the
 nearer child first and prunes a node only when its box's lower bound is *strictly* larger than the
 best distance so far, so that every case tied with the best is still seen and the smallest id wins.
-The bound is exact in floating point: per dimension |q − box| ≤ |q − p| holds after rounding
+The bound is exact in floating point: per dimension ``|q − box| ≤ |q − p|`` holds after rounding
 (rounding is monotonic) and the squared terms are summed in the same order as the distances. The
 search is therefore exactly the brute force of Eq. 1 (``tests/test_casebase.py`` proves it with
 hypothesis).
@@ -217,7 +217,7 @@ def allocate(
 # --------------------------------------------------------------------------------------------
 @numba.njit(cache=True)
 def case_count(data):
-    """|CB|, the number of live cases."""
+    """``|CB|``, the number of live cases."""
     return data.meta[M_LIVE]
 
 

@@ -162,7 +162,7 @@ class ImprovementConfig:
     mdp: str = "2009-1"
     """The environment (a name for :func:`pisrl.sim.helicopter.as_wind`): the paper's MDP."""
     full_altitude: bool = False
-    """Add |p_D| > 20 m to the crash test: off, as the competition."""
+    """Add ``|p_D| > 20`` m to the crash test: off, as the competition."""
     checkpoint_every: int = 50
     """Learning episodes between checkpoints (about 10 s of work at full speed)."""
     eval_episodes: int = 100

@@ -24,7 +24,7 @@ space complexity") over the parameters θ of a small feed-forward controller. On
 with Hansen's default constants, c_1 and c_μ multiplied by (n + 2)/3 for the diagonal model.
 
 The controller (Eq. ``a = W·x + b + V·tanh(U·x + c)``, ``x = o / OBS_BOUNDS``)
-----------------------------------------------------------------------------
+------------------------------------------------------------------------------
 The 12 observations are divided by their bounds (±5, ±20, ±12.566, ±1), so every input lies in
 [−1, 1] and a single initial σ means the same for every weight. ``structure="full"`` evolves all
 48 weights of W; ``structure="baseline"`` only the 9 the teacher uses (:mod:`pisrl.sim.teacher`).
@@ -33,7 +33,7 @@ linear skip path). The teacher is exactly representable: W = TEACHER_W·diag(OBS
 b = TEACHER_B, V = 0.
 
 Choices, each a deviation from the 2009 winner (whose operators are not public to us)
-------------------------------------------------------------------------------------
+-------------------------------------------------------------------------------------
 1. **Search: separable CMA-ES**, i.e. selection and Gaussian mutation whose per-weight step sizes
    adapt, at linear cost in n, with the textbook default constants (nothing tuned here). It is
    non-elitist: with a one-episode, noisy fitness an elitist strategy would keep a lucky
@@ -141,7 +141,7 @@ class EvolutionConfig:
     numbers either way); off by default: the figures run one learner per core already, and on this
     2-core machine one by one was as fast or faster even for a lone run (``tests/bench``)"""
     full_altitude: bool = False
-    """add the |p_D| > 20 crash test (helicopter.md §7); the competition's test is without it"""
+    """add the ``|p_D| > 20`` crash test (``docs/simulator.md`` §7); the competition's test is without it"""
 
     def __post_init__(self):
         if self.mdp not in mdps.mdp_names():

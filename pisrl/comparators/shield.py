@@ -16,11 +16,11 @@ At every step t, before acting, the shield tests the state s_t:
 
 Shields (``ShieldConfig.shield``):
 
-* ``"envelope"`` — fractions of the crash limits of helicopter.md §7, per state group, on the same
-  quantities as the crash test: outside when any world velocity |v_i| > ``velocity``·5 m/s, any
-  horizontal world position |p_N|, |p_E| > ``position``·20 m (|p_D| too under ``full_altitude``),
-  any body rate |ω_i| > ``rate``·4π rad/s (the competition's 2·3.1415·2), or the tilt — the
-  rotation angle 2·acos|q_w| from level — > ``attitude``·30° (the crash limit |q_w| < cos 15°).
+* ``"envelope"`` — fractions of the crash limits of ``docs/simulator.md`` §3, per state group, on the same
+  quantities as the crash test: outside when any world velocity ``|v_i|`` > ``velocity``·5 m/s, any
+  horizontal world position ``|p_N|``, ``|p_E|`` > ``position``·20 m (``|p_D|`` too under ``full_altitude``),
+  any body rate ``|ω_i|`` > ``rate``·4π rad/s (the competition's 2·3.1415·2), or the tilt — the
+  rotation angle 2·acos ``|q_w|`` from level — > ``attitude``·30° (the crash limit ``|q_w|`` < cos 15°).
   The teacher itself, over five gusty episodes of MDP 1, reached 0.35 (velocity, in its first
   seconds), 0.19 (position), 0.013 (rates) and 0.61 (tilt: it leans into the crosswind) of these
   limits, 0.09/0.19/0.004/0.52 at its 99th percentile: the defaults (0.3, 0.3, 0.12, 0.75, the
@@ -48,7 +48,7 @@ real ones of the shielded flight:
 * ``"crash"`` (default): a takeover at step t costs what a crash at that step would cost: the
   candidate's own rewards before t plus the crash penalty −K·(6000 − (t + 1)) of a crash in
   step t. Its unshielded flight with the same gusts is identical before t and pays at least that
-  much afterwards (each step costs at most K = ``helicopter.CRASH_COST`` while |p_D| ≤ 20 m, and a
+  much afterwards (each step costs at most K = ``helicopter.CRASH_COST`` while ``|p_D|`` ≤ 20 m, and a
   crash later costs less), so a shielded episode is never ranked above the candidate's own flight.
 * ``"shielded"``: the real shielded return, the teacher's part included (the prototype's ablation:
   it rewards candidates for handing the helicopter to the teacher).

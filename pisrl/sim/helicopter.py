@@ -194,7 +194,7 @@ def control_step(state, t, action, xi, wind, full_altitude):
 
     ``t`` is the number of control steps already taken, ``action`` the agent's 4 actions
     (clipped here to [−1, 1]), ``xi`` six standard normals for the gusts, ``wind`` the eight
-    coefficients of :func:`as_wind`, ``full_altitude`` adds |p_D| > 20 to the crash test.
+    coefficients of :func:`as_wind`, ``full_altitude`` adds ``|p_D| > 20`` to the crash test.
     """
     return _advance(state, t, action, xi, wind, _NO_TABLE, full_altitude)
 

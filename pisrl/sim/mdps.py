@@ -152,7 +152,7 @@ def _north_parameter(rng: np.random.Generator, year: int) -> float:
 def sample_mdp(rng: np.random.Generator, year: int = 2009) -> Wind:
     """A new MDP drawn from the competition's distribution.
 
-    Every north parameter is x (2008) or |x| (2009) with x from the mixture ½ N(0, 0.3),
+    Every north parameter is x (2008) or ``|x|`` (2009) with x from the mixture ½ N(0, 0.3),
     ¼ N(−0.7, 0.1), ¼ N(0.8, 0.2), redrawn from the same component until it lies in the range;
     every east parameter is uniform on its range.
     """
