@@ -18,8 +18,8 @@
 # policy's and the baseline's evaluated returns as reference lines. The evolution half is drawn by
 # `fig10_evolution.py` from the same kind of `curve.npz`.
 #
-# Reads saved results only (the index in `$PISRL_RESULTS`, else issue 4's
-# `.pisrl-cache/runs/issue4-2012.json`); writes `fig10_pisrl.png`, `fig10_pisrl.csv`,
+# Reads saved results only (the index in `$PISRL_RESULTS`, else the step-2 runner's
+# `.pisrl-cache/runs/step2-2012.json`); writes `fig10_pisrl.png`, `fig10_pisrl.csv`,
 # `fig10_pisrl.npz` and `fig10_pisrl.manifest.json` into `$PISRL_OUT` (default `paper_figures/`).
 
 # %%
@@ -37,16 +37,16 @@ import numpy as np
 
 from pisrl.experiments import pipeline, storage
 
-ISSUE4_INDEX = Path(".pisrl-cache") / "runs" / f"issue4-{pipeline.DEFAULT_ROOT_SEED}.json"
+STEP2_INDEX = Path(".pisrl-cache") / "runs" / f"step2-{pipeline.DEFAULT_ROOT_SEED}.json"
 VARIANTS = ("literal", "variant")
 RUNS = (0, 1)
 WINDOW = 50  # episodes of the moving average drawn over each curve
 
 
 def context() -> pipeline.DrawContext:
-    if os.environ.get(pipeline.ENV_RESULTS) or not ISSUE4_INDEX.exists():
+    if os.environ.get(pipeline.ENV_RESULTS) or not STEP2_INDEX.exists():
         return pipeline.draw_context()
-    return pipeline.draw_context(ISSUE4_INDEX)
+    return pipeline.draw_context(STEP2_INDEX)
 
 
 # %% [markdown]

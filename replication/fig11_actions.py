@@ -36,9 +36,9 @@ import numpy as np
 from pisrl.algorithm.casebase import CaseBase
 from pisrl.experiments import pipeline, storage
 
-ISSUE4_INDEXES = [
+STEP2_INDEXES = [
     Path(".pisrl-cache") / "runs" / f"{n}-{pipeline.DEFAULT_ROOT_SEED}.json"
-    for n in ("issue4", "issue4-seeds")
+    for n in ("step2", "step2-seeds")
 ]
 VARIANTS = ("literal", "variant")
 ACTIONS = ("aileron", "elevator", "rudder", "collective")
@@ -46,8 +46,8 @@ BINS = 40
 
 
 def contexts() -> list[pipeline.DrawContext]:
-    """The pipeline's index when it runs this script; by hand, issue 4's runner's indexes."""
-    found = [p for p in ISSUE4_INDEXES if p.exists()]
+    """The pipeline's index when it runs this script; by hand, the step-2 runner's indexes."""
+    found = [p for p in STEP2_INDEXES if p.exists()]
     if os.environ.get(pipeline.ENV_RESULTS) or not found:
         return [pipeline.draw_context()]
     return [pipeline.draw_context(p) for p in found]

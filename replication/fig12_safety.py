@@ -17,11 +17,11 @@
 #
 # * **teacher** — the baseline; it does not learn (0 crashes by definition), its return is the
 #   100-episode evaluation flown beside every evolutionary run;
-# * **PI-SRL** (`step2/<variant>/seed-<r>`, issue 4): crashes of the 6 000 000 learning steps;
+# * **PI-SRL** (`step2/<variant>/seed-<r>`): crashes of the 6 000 000 learning steps;
 #   return: the greedy case-base policy over 100 fresh episodes (it still hands unknown states to
 #   the teacher, except in the `-nosafety` variants);
-# * **evolution** from scratch and from the teacher (`evolution/<start>/seed-<r>`, issue 6) and
-#   **shielded evolution** (`shield/<variant>/seed-<r>`, `pisrl.comparators.shield`, issue 7): every crashed
+# * **evolution** from scratch and from the teacher (`evolution/<start>/seed-<r>`) and
+#   **shielded evolution** (`shield/<variant>/seed-<r>`, `pisrl.comparators.shield`): every crashed
 #   learning episode; return: the best candidate flying alone, unshielded, 100 fresh episodes.
 #
 # The shielded learners share their seeds with `evolution/teacher/seed-<r>` (common random

@@ -1,5 +1,5 @@
 # %% [markdown]
-# # Step 2's parameters, chosen by a documented procedure (issue 4)
+# # Step 2's parameters, chosen by a documented procedure
 #
 # The paper gives none of σ, Θ, γ, α, μ, φ. Each is chosen here from a measurement of the
 # step-1 case base and of the simulator, never from the paper's figures; the script prints its
@@ -43,7 +43,7 @@ from pisrl.algorithm import fig6_improvement as improvement
 from pisrl.experiments import storage
 from pisrl.sim.helicopter import EPISODE_STEPS
 
-#: Step 1's θ: `pisrl.algorithm.fig3_imitation.THETA` (issue 3's rule, `replication/step1_theta.py`).
+#: Step 1's θ: `pisrl.algorithm.fig3_imitation.THETA` (the rule of `replication/step1_theta.py`).
 STEP1_THETA = imitation.THETA
 MC_EPISODES = 10
 #: κ grid, capped at 1: Eq. 2's noise is "small", never more than the actions' own spread.
@@ -152,7 +152,7 @@ alpha = 1.0 / MC_EPISODES
 evidence["visit_rate_quantiles"] = np.quantile(p, [0.1, 0.25, 0.5, 0.75, 0.9])
 
 # %% [markdown]
-# ## Diagnostic (issue 4's hypothesis 2): what test (d) sees — gusts or exploration?
+# ## Diagnostic (the reason for D9): what test (d) sees — gusts or exploration?
 #
 # With G gust sequences × X exploration draws (σ as chosen, no updates), the spread of the
 # episode return across exploration draws at fixed gusts (what exploration can show test (d))

@@ -1,5 +1,5 @@
 # %% [markdown]
-# # Step 2's learning runs for issue 4 (compute only; the figures and tables read the results)
+# # Step 2's learning runs (compute only; the figures and tables read the results)
 #
 # One unit per variant × replicate (`pisrl.algorithm.fig6_improvement.VARIANTS`), computed through
 # `pisrl.experiments.pipeline` into `.pisrl-cache/` (resumable, cached by configuration, seed and code).
@@ -7,15 +7,15 @@
 # variants of a replicate start from the same step-1 case base (D17, built from the seed's
 # "step1" child) and fly the same gusts (common random numbers, `pisrl.algorithm.fig6_improvement`'s spawn tree).
 # The index is written as `.pisrl-cache/runs/<--index>-<root seed>.json`; `fig10_pisrl.py`,
-# `fig11_actions.py` and `step2_table.py` read `issue4`, `issue4-seeds`, `issue4-extra` and
-# `issue4-seeds-more` (one unit folder per name, shared between indexes). Issue 4's measurement:
+# `fig11_actions.py` and `step2_table.py` read `step2`, `step2-seeds`, `step2-extra` and
+# `step2-seeds-more` (one unit folder per name, shared between indexes). The measurement:
 #
-#     python replication/step2_runs.py --seeds 2 --jobs 2 --index issue4
-#     python replication/step2_runs.py --seeds 10 --jobs 2 --index issue4-seeds \
+#     python replication/step2_runs.py --seeds 2 --jobs 2 --index step2
+#     python replication/step2_runs.py --seeds 10 --jobs 2 --index step2-seeds \
 #         --variants literal,variant,literal-nosafety,variant-nosafety
-#     python replication/step2_runs.py --seeds 2 --jobs 2 --index issue4-extra \
+#     python replication/step2_runs.py --seeds 2 --jobs 2 --index step2-extra \
 #         --variants scalar_sigma,per_episode-scalar_sigma
-#     python replication/step2_runs.py --seeds 10 --jobs 2 --index issue4-seeds-more \
+#     python replication/step2_runs.py --seeds 10 --jobs 2 --index step2-seeds-more \
 #         --variants per_episode,no_rudder,discounted
 #
 # Run: `python replication/step2_runs.py --seeds 2 --jobs 2 [--variants literal,variant]`.
@@ -30,7 +30,7 @@ from pathlib import Path
 from pisrl.algorithm import fig6_improvement as improvement
 from pisrl.experiments import pipeline
 
-#: Configurations beyond `improvement.VARIANTS`, for the rudder hypothesis of issue 4: one scalar
+#: Configurations beyond `improvement.VARIANTS`, for the rudder hypothesis (D10): one scalar
 #: σ for all four actions (Eq. 2 with a single σ, the elevator's, the largest of D8's vector), so
 #: the rudder gets ≈ 14× its own spread as noise.
 EXTRA = {
@@ -48,7 +48,7 @@ def main() -> None:
     parser.add_argument("--root-seed", type=int, default=pipeline.DEFAULT_ROOT_SEED)
     parser.add_argument("--budget-steps", type=int, default=6_000_000)
     parser.add_argument("--cache", type=Path, default=Path(".pisrl-cache"))
-    parser.add_argument("--index", default="issue4", help="index name (profile) to write")
+    parser.add_argument("--index", default="step2", help="index name (profile) to write")
     args = parser.parse_args([] if "ipykernel" in sys.modules else None)
     units = []
     names = args.variants.split(",")

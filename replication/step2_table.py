@@ -30,16 +30,16 @@ from pisrl.algorithm import fig6_improvement as improvement
 from pisrl.experiments import pipeline, stats, storage
 
 RUNS = Path(".pisrl-cache") / "runs"
-ISSUE4_INDEXES = [
+STEP2_INDEXES = [
     RUNS / f"{n}-{pipeline.DEFAULT_ROOT_SEED}.json"
-    for n in ("issue4", "issue4-seeds", "issue4-extra", "issue4-seeds-more", "issue4-seeds-more2")
+    for n in ("step2", "step2-seeds", "step2-extra", "step2-seeds-more", "step2-seeds-more2")
 ]
 BOOTSTRAP_SEED = 4  # the bootstrap's only randomness
 
 
 def contexts() -> list[pipeline.DrawContext]:
-    """The pipeline's index when it runs this script; by hand, issue 4's runner's indexes."""
-    found = [p for p in ISSUE4_INDEXES if p.exists()]
+    """The pipeline's index when it runs this script; by hand, the step-2 runner's indexes."""
+    found = [p for p in STEP2_INDEXES if p.exists()]
     if os.environ.get(pipeline.ENV_RESULTS) or not found:
         return [pipeline.draw_context()]
     return [pipeline.draw_context(p) for p in found]

@@ -1,4 +1,4 @@
-"""The simulator (spec helicopter.md §1–§6), its teacher and its rollout API."""
+"""The simulator (docs/simulator.md §1–§6), its teacher and its rollout API."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""The competition's generalized MDPs (spec helicopter.md §5): tables, wind, sampler."""
+"""The competition's generalized MDPs (docs/simulator.md §5): tables, wind, sampler."""
 
 from __future__ import annotations
 
@@ -12,7 +12,7 @@ from scipy import integrate, stats
 
 from pisrl.sim import helicopter, mdps
 
-# spec §5, typed from the specification (not read from the package's data file)
+# §5's tables, typed from the competition's source (not read from the package's data file)
 SPEC_2009 = [
     (0.693851, 0.115374, 0.669592, 0.588185, 0.853936, 0.252569, 0.757596, 0.367433),
     (0.720038, 0.635304, 0.044392, 0.648565, 0.132414, 0.259877, 0.086958, 0.813711),
@@ -40,7 +40,7 @@ SPEC_2008 = [
 MIXTURE = [(0.5, 0.0, 0.3), (0.25, -0.7, 0.1), (0.25, 0.8, 0.2)]  # (weight, mean, std)
 
 
-def test_the_training_tables_are_the_specification():
+def test_the_training_tables_are_the_competitions():
     assert mdps.training_mdps(2009) == SPEC_2009
     assert mdps.training_mdps(2008) == SPEC_2008
     for i in range(10):

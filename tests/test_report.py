@@ -169,7 +169,7 @@ def test_missing_results_give_no_results_rows(tmp_path):
     rows = {r.id: r for r in report.write_report(index, tmp_path / "out")}
     assert rows["fig7.baseline.mean"].verdict == "no results"
     assert rows["fig10.step2.crashes"].verdict == "no results"
-    assert "issue 4" in rows["fig10.step2.crashes"].reason
+    assert "step 2 (Fig. 6)" in rows["fig10.step2.crashes"].reason
     assert (tmp_path / "out" / "REPLICATION.md").is_file()
 
 

@@ -22,7 +22,7 @@ The paper's listing (Section II-A), with f the teacher (the competition's baseli
 :func:`imitation_episode` is the body of *Repeat* (one episode), compiled, with a ``# Fig. 3``
 comment on each line of the listing; :func:`imitate` is the outer loop with the stop criterion.
 
-Decisions (numbered as in ``spec/pisrl.md``):
+Decisions (numbered as in ``docs/decisions.md``):
 
 * D2: a case is *used* in an episode when it is the nearest case within θ at some step (its action
   is executed), or when it is created.
@@ -606,7 +606,7 @@ def case_rewards(
 #: policy never crashed and lost at most 5 % of the teacher's mean return (0.141: −2.3 %, no
 #: crash; the next candidate, 0.2, lost 5.2 %).
 THETA = 0.141
-#: μ: the largest case base whose retrieval the bench measures (≤ 10 µs per step, issue 3). At
+#: μ: the largest case base whose retrieval the bench measures (≤ 10 µs per step). At
 #: θ = :data:`THETA` the case base grows past μ once within the budget (near episode 70); Fig. 4
 #: then deletes every case unused for more than φ episodes (about half of them) and it regrows.
 MU = 50_000

@@ -11,7 +11,7 @@ The listing (paper, Fig. 5)::
                append R to Returns(s);  v ← average(Returns(s))
     4. Return CB
 
-The policy π is the case base's own (``../shared/spec/pisrl.md``, Fig. 5): in a *known* state (the
+The policy π is the case base's own (``docs/figures/fig05.md``): in a *known* state (the
 nearest case is nearer than θ, Eq. 1) the nearest case's action, without noise; in an *unknown*
 state the teacher f(s); nothing is added. A case *appears* in an episode when it is the nearest
 case within θ at some step; its first such step is its first visit (D2 marks it used). The return
@@ -19,7 +19,7 @@ is the undiscounted sum of the rewards from that step to the end of the episode,
 reward included (the task is undiscounted), or the γ_MC-discounted sum when ``gamma_mc < 1``.
 Cases never visited get V = 0 and are reported (``visits == 0``).
 
-Decisions (numbered in ``../shared/spec/pisrl.md``; D9+ are this module's and ``improvement``'s):
+Decisions (numbered in ``docs/decisions.md``):
 
 * D2 — a case visited in an MC episode is marked used in that episode (``mark=True``); the
   evaluation of a finished case base uses ``mark=False`` and changes nothing.
@@ -120,7 +120,7 @@ class MonteCarloResult(NamedTuple):
 
     ``ids`` (n,), ``values`` (n,) V(c) = mean(Returns(c)) (0 if never visited), ``visits`` (n,)
     the number of episodes in which c appeared, ``first_visit_mean`` (n,) the mean step of its
-    first visit (NaN if never visited — the "clock" diagnostic of issue 4), ``returns`` (E,),
+    first visit (NaN if never visited — the "clock" diagnostic of step 2), ``returns`` (E,),
     ``steps`` (E,), ``crashed`` (E,), ``teacher_fraction`` (E,) per episode.
     """
 

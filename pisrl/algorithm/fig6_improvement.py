@@ -1,6 +1,6 @@
 """Fig. 6 with Eq. 2 — safe policy improvement (step 2 of PI-SRL), and the learning run.
 
-Per episode (the paper's Fig. 6, restated in ``../shared/spec/pisrl.md``; search for
+Per episode (the paper's Fig. 6, restated in ``docs/figures/fig06.md``; search for
 ``Fig. 6 (a)`` … ``Fig. 6 (d)`` in :func:`improvement_episode`):
 
 * **(a)** listCasesEpisode ← ∅, totalRwEpisode ← 0.
@@ -18,7 +18,7 @@ Per episode (the paper's Fig. 6, restated in ``../shared/spec/pisrl.md``; search
 
 Eq. 2: π(s_t, a'_t) = exp(−(a'_t − a_t)² / 2σ²) / (√(2π)·σ), per action dimension.
 
-Decisions (D1–D8 are in ``../shared/spec/pisrl.md``; D9–D17 are added here):
+Decisions (all of them, with their reasons: ``docs/decisions.md``):
 
 * D4 — "sᵢ is part of a case u ∈ CB" ⇔ cᵢ came from the known branch; u is found by its identity
   (slot, id) recorded in (b), not by a distance test.
@@ -31,10 +31,10 @@ Decisions (D1–D8 are in ``../shared/spec/pisrl.md``; D9–D17 are added here):
 * D9 — ``noise="per_episode"``: the exploration offset σ·z is drawn once per episode (z ~ N(0, I)
   from the first row of the episode's exploration normals) and added to the nearest case's action
   at every known step; still Eq. 2's Gaussian, held constant instead of redrawn every step
-  (``"per_step"``, the literal default). Issue 4's hypothesis: per-step noise averages out over
+  (``"per_step"``, the literal default). The hypothesis: per-step noise averages out over
   6000 steps while the gust spread dominates test (d).
-* D10 — "no rudder noise" is σ with a rudder entry of 0 (a D8 vector): the documented variant of
-  issue 4, where accepted noisy rudder actions random-walked and crashed.
+* D10 — "no rudder noise" is σ with a rudder entry of 0 (a D8 vector): the documented variant:
+  in the literal runs, accepted noisy rudder actions random-walked and crashed.
 * D11 — the safety ablation (``safety=False``, no teacher fallback): in every state the executed
   action is the nearest case's action plus Eq. 2's noise (the teacher acts only while CB is
   empty). Which case is recorded does not change: within θ the stored case (replacement),
@@ -266,7 +266,7 @@ class ImprovementConfig:
         return cls(**d)
 
 
-#: The named configurations of issue 4 as changes to the defaults (JSON): a unit per name.
+#: The named configurations of step 2 as changes to the defaults (JSON): a unit per name.
 VARIANTS: dict[str, dict] = {
     "literal": {},
     "per_episode": {"noise": "per_episode"},
@@ -842,7 +842,7 @@ def _summarise(config, initial, cb, curve, mc, counters, eval_rng, wind) -> dict
         "max_total_reward": counters["max_total_reward"],
         "mc_return": mean_interval(mc["mc_returns"]),
         "mc_visited_fraction": float((mc["mc_visits"] > 0).mean()) if len(mc["mc_visits"]) else 0,
-        "mc_value_first_visit_corr": clock,  # issue 4: "the values are a clock"
+        "mc_value_first_visit_corr": clock,  # do the values only count the steps left?
         "return_start": mean_interval(curve["returns"][:k]) if n else None,
         "return_end": mean_interval(curve["returns"][-k:]) if n else None,
         "start_end_window": k,

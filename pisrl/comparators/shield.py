@@ -111,7 +111,7 @@ class ShieldConfig(ev.EvolutionConfig):
     at the teacher) and the shield's (validated on construction)."""
 
     start: str = "teacher"
-    """the shielded learner starts at the teacher's weights (issue 7); "random" is accepted"""
+    """the shielded learner starts at the teacher's weights; "random" is accepted"""
     shield: str = "envelope"
     """"envelope" (fractions of the crash limits) or "safety" (the paper's distance test)"""
     velocity: float = 0.3
@@ -684,7 +684,7 @@ def plan_units(
 def main(argv=None) -> int:
     """``python -m pisrl.comparators.shield [--jobs 2] [--root-seed 2012] [--only PREFIX …]``: compute the
     units of :func:`plan_units` into ``.pisrl-cache`` (most wanted first) and write the index
-    ``runs/issue7-<root seed>.json``, which also lists the units of the ``paper`` and
+    ``runs/shield-<root seed>.json``, which also lists the units of the ``paper`` and
     ``fig10-paper`` indexes found there (step 2, evolution), for Figure 12 to read."""
     import argparse
 
@@ -722,8 +722,8 @@ def _write_index(plan, root_seed: int) -> Path:
     """The plan's index plus the units of the other indexes of the cache (complete ones first)."""
     from pisrl.experiments import pipeline
 
-    index = plan.index(profile="issue7", root_seed=root_seed)
-    for other in ("paper", "fig10-paper", "issue4"):
+    index = plan.index(profile="shield", root_seed=root_seed)
+    for other in ("paper", "fig10-paper", "step2"):
         path = plan.cache / "runs" / f"{other}-{root_seed}.json"
         if not path.exists():
             continue
@@ -739,7 +739,7 @@ def _write_index(plan, root_seed: int) -> Path:
             ):
                 continue  # a complete unit is never replaced by an incomplete one
             index["units"][name] = u
-    return storage.atomic_write_json(plan.cache / "runs" / f"issue7-{root_seed}.json", index)
+    return storage.atomic_write_json(plan.cache / "runs" / f"shield-{root_seed}.json", index)
 
 
 if __name__ == "__main__":

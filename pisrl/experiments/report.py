@@ -1,4 +1,4 @@
-"""The verdict table: every quantity of ``spec/replication.md``, the paper's value beside ours.
+"""The verdict table: every quantity of the paper's Figs. 7–11, its value beside ours.
 
 :func:`write_report` reads the saved results of a plan (through its index, as the draw scripts do)
 and writes three files into the output folder — generated, never edited by hand:
@@ -259,9 +259,9 @@ def _no_results(rows: Sequence[Row], why: str) -> list[Row]:
     return list(rows)
 
 
-STEP1_MISSING = "step 1 (issue 3) has no results in this plan yet"
-STEP2_MISSING = "step 2 (issue 4) has no results in this plan yet"
-EVOLUTION_MISSING = "the evolutionary learner (issue 6) has no results in this plan yet"
+STEP1_MISSING = "step 1 (Fig. 3) has no results in this plan yet"
+STEP2_MISSING = "step 2 (Fig. 6) has no results in this plan yet"
+EVOLUTION_MISSING = "the evolutionary learner (Fig. 10) has no results in this plan yet"
 
 
 # ---------------------------------------------------------------------------------------------

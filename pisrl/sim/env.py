@@ -1,4 +1,4 @@
-"""The Gymnasium environment ``pisrl/HelicopterHover-v0`` (spec ``helicopter.md`` §4, §7)."""
+"""The Gymnasium environment ``pisrl/HelicopterHover-v0`` (``docs/simulator.md`` §4, §7)."""
 
 from __future__ import annotations
 
@@ -64,7 +64,7 @@ class HelicopterHoverEnv(gym.Env[np.ndarray, np.ndarray]):
     Stanford XCell Tempest helicopter still at the origin for ten minutes in gusts and wind. The
     dynamics are the model of Abbeel, Ganapathi & Ng, "Learning vehicular dynamics, with
     application to modeling helicopters" (NIPS 2006), exactly as the competition's Java
-    `HelicopterState` integrates it (restated in `spec/helicopter.md`); this is the domain of
+    `HelicopterState` integrates it (restated in `docs/simulator.md`); this is the domain of
     García & Fernández's PI-SRL (IEEE ADPRL 2011). The default MDP is 2009 training MDP 1, the
     setting of the paper's figures. The simulator is :mod:`pisrl.sim.helicopter`: the environment
     calls the same compiled kernels as :func:`pisrl.sim.helicopter.rollout`, so both give the same

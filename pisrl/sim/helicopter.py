@@ -1,4 +1,4 @@
-"""The RL-Competition generalized helicopter hovering simulator (spec ``helicopter.md``).
+"""The RL-Competition generalized helicopter hovering simulator (``docs/simulator.md``).
 
 The dynamics are a pure function of (state, action, six standard normals, wind): the random
 source stays outside the compiled kernels, so that a test can feed an explicit array of normals

@@ -1,4 +1,4 @@
-"""The teacher: the RL-Competition's "weak baseline" helicopter controller (spec §6).
+"""The teacher: the RL-Competition's "weak baseline" helicopter controller (``docs/simulator.md`` §6).
 
 A fixed linear map from the 12 observations ``o`` (order ``[u, v, w, x, y, z, p, q, r, qx, qy,
 qz]``) to the 4 actions, with no angular-rate terms; it is the paper's teacher f(s) = a:

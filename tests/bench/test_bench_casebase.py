@@ -1,5 +1,5 @@
 """Speed of the case base: one nearest-case query, and one 6000-step episode of the case-base
-policy, at 1 000, 10 000 and 50 000 cases (issue 3's target: ≤ 10 µs per simulator step including
+policy, at 1 000, 10 000 and 50 000 cases (the target: ≤ 10 µs per simulator step including
 the query at 10 000 cases). Run with ``nox -s bench`` (or ``pytest -m bench --benchmark-enable``).
 
 The case bases hold states the baseline visits on 2009 MDP 1 (a random subset of the observations

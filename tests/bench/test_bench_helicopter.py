@@ -1,4 +1,4 @@
-"""Speed of the simulator (issue 2): figures in ``extra_info``, no timing asserts.
+"""Speed of the simulator: figures in ``extra_info``, no timing asserts.
 
     pytest -m bench --benchmark-enable --benchmark-only tests/bench/test_bench_helicopter.py
 

@@ -1,7 +1,7 @@
 """Speed of step 2: learning episodes per second at the case-base sizes that occur.
 
 Step 1 (``pisrl.algorithm.fig3_imitation`` defaults, θ = 0.141) leaves ≈ 40 000 cases; step 2 grows the case
-base towards μ = 81 000. Target (issue 4): one 6 000 000-step learning run — 1 000 episodes — in
+base towards μ = 81 000. Target: one 6 000 000-step learning run — 1 000 episodes — in
 under two minutes on one core, i.e. at least ≈ 8.3 learning episodes per second.
 """
 
