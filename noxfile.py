@@ -92,7 +92,8 @@ def citation(session: nox.Session) -> None:
 
 
 def _replicate(session: nox.Session, *args: str) -> None:
-    """Install the figures extra and run the replication pipeline ``python -m pisrl.experiments.replicate``.
+    """Install the figures extra and run the replication pipeline ``python -m
+    pisrl.experiments.replicate``.
 
     This is the place to extend the main job: every step that rebuilding Figures 7-11
     needs (computing the results, drawing the figures, writing

@@ -1,5 +1,5 @@
-"""`python -m pisrl.experiments.replicate` as a user runs it: one-line errors, resumable, and the same
-bytes whatever the executor."""
+"""`python -m pisrl.experiments.replicate` as a user runs it: one-line errors, resumable, and the
+same bytes whatever the executor."""
 
 import hashlib
 import os

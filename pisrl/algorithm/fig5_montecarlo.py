@@ -26,9 +26,11 @@ Decisions (numbered in ``docs/decisions.md``):
 * D12 — the Monte Carlo episodes are episodes of step 2: they are numbered after the last episode
   of step 1 and their simulator steps count against step 2's budget (``improvement``).
 
-:func:`cb_policy_episode` flies the same greedy policy as :func:`pisrl.algorithm.fig3_imitation.policy_episode`
+:func:`cb_policy_episode` flies the same greedy policy as
+:func:`pisrl.algorithm.fig3_imitation.policy_episode`
 (``policy="case_base"``) with Fig. 5's visit bookkeeping added; ``tests/test_montecarlo.py`` proves
-that both give the same returns. Evaluations of a case base use :func:`pisrl.algorithm.fig3_imitation.evaluate`.
+that both give the same returns. Evaluations of a case base use
+:func:`pisrl.experiments.evaluation.evaluate`.
 """
 
 from __future__ import annotations
@@ -58,7 +60,8 @@ def cb_policy_episode(
 ):
     """One episode of the case base's greedy policy π (Fig. 5's "generate an episode using π").
 
-    ``data`` a :class:`~pisrl.algorithm.casebase.CaseBaseData`; ``gusts`` (n, 6) standard normals, one row
+    ``data`` a :class:`~pisrl.algorithm.casebase.CaseBaseData`; ``gusts`` (n, 6) standard normals,
+    one row
     per control step (n ≤ 6000 is the episode length); ``episode`` the episode number for D2 when
     ``mark``. Outputs: ``first_step`` (C,) int64 — must hold −1 for every slot on entry; the first
     step at which each slot was the nearest case within θ is written there — ``visited`` (n,)

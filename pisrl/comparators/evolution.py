@@ -141,7 +141,8 @@ class EvolutionConfig:
     numbers either way); off by default: the figures run one learner per core already, and on this
     2-core machine one by one was as fast or faster even for a lone run (``tests/bench``)"""
     full_altitude: bool = False
-    """add the ``|p_D| > 20`` crash test (``docs/simulator.md`` §7); the competition's test is without it"""
+    """add the ``|p_D| > 20`` crash test (``docs/simulator.md`` §7); the competition's test is
+    without it"""
 
     def __post_init__(self):
         if self.mdp not in mdps.mdp_names():

@@ -1,7 +1,8 @@
 """Beyond the paper (ours): the teacher as a safety shield around policy search (Figure 12).
 
 PI-SRL's idea — the safe teacher acts wherever the learner is outside what it knows — is not
-tied to a case base. Here it is put around the evolutionary learner of :mod:`pisrl.comparators.evolution`
+tied to a case base. Here it is put around the evolutionary learner of
+:mod:`pisrl.comparators.evolution`
 (separable CMA-ES, started at the teacher's weights, the same budget, seeding and files): every
 candidate flies its real episode under a **shield**, and the teacher takes over when the state
 leaves a safe region. This is the project's own contribution, not the paper's.
@@ -16,18 +17,21 @@ At every step t, before acting, the shield tests the state s_t:
 
 Shields (``ShieldConfig.shield``):
 
-* ``"envelope"`` — fractions of the crash limits of ``docs/simulator.md`` §3, per state group, on the same
+* ``"envelope"`` — fractions of the crash limits of ``docs/simulator.md`` §3, per state group, on
+  the same
   quantities as the crash test: outside when any world velocity ``|v_i|`` > ``velocity``·5 m/s, any
-  horizontal world position ``|p_N|``, ``|p_E|`` > ``position``·20 m (``|p_D|`` too under ``full_altitude``),
+  horizontal world position ``|p_N|``, ``|p_E|`` > ``position``·20 m (``|p_D|`` too under
+  ``full_altitude``),
   any body rate ``|ω_i|`` > ``rate``·4π rad/s (the competition's 2·3.1415·2), or the tilt — the
-  rotation angle 2·acos ``|q_w|`` from level — > ``attitude``·30° (the crash limit ``|q_w|`` < cos 15°).
-  The teacher itself, over five gusty episodes of MDP 1, reached 0.35 (velocity, in its first
+  rotation angle 2·acos ``|q_w|`` from level — > ``attitude``·30° (the crash limit ``|q_w|`` < cos
+  15°). The teacher itself, over five gusty episodes of MDP 1, reached 0.35 (velocity, in its first
   seconds), 0.19 (position), 0.013 (rates) and 0.61 (tilt: it leans into the crosswind) of these
   limits, 0.09/0.19/0.004/0.52 at its 99th percentile: the defaults (0.3, 0.3, 0.12, 0.75, the
   prototype's) leave room for any teacher-like flight except its rare fastest moments.
 * ``"safety"`` — the paper's own safety function (Sec. II): outside when the distance of Eq. 1
   (raw 12 observations) to the nearest state visited by an accepted controller is ≥ θ, with the
-  exact nearest neighbour of :mod:`pisrl.algorithm.casebase`. The states are seeded by ``seed_episodes``
+  exact nearest neighbour of :mod:`pisrl.algorithm.casebase`. The states are seeded by
+  ``seed_episodes``
   flights of the teacher, added by Fig. 3's rule (a state at distance ≥ θ is added), and grow
   with every uncrashed learning episode ("accepted": the candidate and, after a takeover, the
   teacher flew it without a crash): each of its visited states at distance ≥ ``add_radius``·θ
@@ -48,8 +52,8 @@ real ones of the shielded flight:
 * ``"crash"`` (default): a takeover at step t costs what a crash at that step would cost: the
   candidate's own rewards before t plus the crash penalty −K·(6000 − (t + 1)) of a crash in
   step t. Its unshielded flight with the same gusts is identical before t and pays at least that
-  much afterwards (each step costs at most K = ``helicopter.CRASH_COST`` while ``|p_D|`` ≤ 20 m, and a
-  crash later costs less), so a shielded episode is never ranked above the candidate's own flight.
+  much afterwards (each step costs at most K = ``helicopter.CRASH_COST`` while ``|p_D|`` ≤ 20 m, and
+  a crash later costs less), so a shielded episode is never ranked above the candidate's own flight.
 * ``"shielded"``: the real shielded return, the teacher's part included (the prototype's ablation:
   it rewards candidates for handing the helicopter to the teacher).
 
@@ -107,8 +111,8 @@ _FORMAT = 1
 # ---------------------------------------------------------------------------------------------
 @dataclass(frozen=True)
 class ShieldConfig(ev.EvolutionConfig):
-    """The evolutionary learner's parameters (:class:`pisrl.comparators.evolution.EvolutionConfig`, started
-    at the teacher) and the shield's (validated on construction)."""
+    """The evolutionary learner's parameters (:class:`pisrl.comparators.evolution.EvolutionConfig`,
+    started at the teacher) and the shield's (validated on construction)."""
 
     start: str = "teacher"
     """the shielded learner starts at the teacher's weights; "random" is accepted"""
@@ -125,7 +129,7 @@ class ShieldConfig(ev.EvolutionConfig):
     """envelope: fraction of the 30° tilt limit (rotation angle from level, 2·acos|q_w|)"""
     theta: float = 0.141
     """safety: θ of the safety function on the raw observations (step 1's θ,
-    :data:`pisrl.algorithm.fig3_imitation.THETA`)"""
+    :data:`pisrl.experiments.step1.THETA`)"""
     add_radius: float = 0.5
     """safety: a visited state of an accepted episode is added at distance ≥ add_radius·θ"""
     seed_episodes: int = 10
@@ -458,7 +462,8 @@ def _cases_name(episodes: int) -> str:
 def run(config: ShieldConfig, seed: int, out_dir: Path, *, progress=None) -> ev.EvolutionResult:
     """Evolve shielded controllers on ``config.mdp`` until ``config.budget_steps`` are flown.
 
-    The contract of :func:`pisrl.comparators.evolution.run`: ``checkpoint.json`` (with the visited states in
+    The contract of :func:`pisrl.comparators.evolution.run`: ``checkpoint.json`` (with the visited
+    states in
     ``checkpoint-cases-<episodes>.npz``) every ``checkpoint_every`` episodes at a generation
     boundary; at the end ``curve.npz`` (per episode: returns, crashed, steps, generation,
     candidate, fitness, takeover, teacher_steps, cases), ``best.npz``, ``cases.npz`` (safety) and,
@@ -682,7 +687,8 @@ def plan_units(
 
 
 def main(argv=None) -> int:
-    """``python -m pisrl.comparators.shield [--jobs 2] [--root-seed 2012] [--only PREFIX …]``: compute the
+    """``python -m pisrl.comparators.shield [--jobs 2] [--root-seed 2012] [--only PREFIX …]``:
+    compute the
     units of :func:`plan_units` into ``.pisrl-cache`` (most wanted first) and write the index
     ``runs/shield-<root seed>.json``, which also lists the units of the ``paper`` and
     ``fig10-paper`` indexes found there (step 2, evolution), for Figure 12 to read."""

@@ -71,9 +71,8 @@ from pathlib import Path
 from pisrl.experiments import storage
 
 #: Modules that only present saved results; they are left out of :func:`compute_version`.
-PRESENTATION_MODULES = frozenset(
-    {"experiments/report.py", "experiments/progress.py", "experiments/stats.py"}
-)
+#: (stats.py is not one of them: step 2's summaries compute their intervals with it.)
+PRESENTATION_MODULES = frozenset({"experiments/report.py", "experiments/progress.py"})
 #: Files of a unit folder that are not results.
 BOOKKEEPING = frozenset({"unit.json", "timing.json", "error.log", ".lock"})
 #: The root seed of a plan unless the command line gives another (``--seed``).
@@ -207,7 +206,8 @@ class Unit:
     ``function(config, seed, out_dir, inputs, progress)`` with ``inputs`` mapping each input
     unit's name to its (complete) result folder, and ``progress`` either ``None`` or a callable
     ``progress(episode, last_return, crashes, steps_done, budget_steps)``. It writes its result
-    files into ``out_dir`` (atomically, see :mod:`pisrl.experiments.storage`); it may keep checkpoints there
+    files into ``out_dir`` (atomically, see :mod:`pisrl.experiments.storage`); it may keep
+    checkpoints there
     and must resume from them. ``cost`` is an estimate of the work (simulator steps) for the ETA.
     """
 
@@ -821,12 +821,14 @@ class DrawContext:
         u = self[name]
         if not u.complete:
             raise FileNotFoundError(
-                f"the results of {name!r} are missing in {u.dir}; run `python -m pisrl.experiments.replicate`"
+                f"the results of {name!r} are missing in {u.dir}; "
+                "run `python -m pisrl.experiments.replicate`"
             )
         return u.dir
 
     def manifest(self, *, config: Mapping, seeds, units: Iterable[str], extra=None) -> dict:
-        """:func:`pisrl.experiments.storage.manifest` plus the keys of the units a figure was drawn from.
+        """:func:`pisrl.experiments.storage.manifest` plus the keys of the units a figure was drawn
+        from.
 
         The wall time is the sum of the units' compute times (from their ``timing.json``).
         """

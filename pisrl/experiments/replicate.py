@@ -3,18 +3,21 @@
 Usage::
 
     python -m pisrl.experiments.replicate                      # the paper profile → paper_figures/
-    python -m pisrl.experiments.replicate --profile smoke      # tiny budgets, → .pisrl-cache/figures-smoke/
+    python -m pisrl.experiments.replicate --profile smoke      # tiny budgets, →
+    .pisrl-cache/figures-smoke/
     python -m pisrl.experiments.replicate --figures 7,10       # only what Figures 7 and 10 need
     python -m pisrl.experiments.replicate --only-draw          # redraw from saved results (seconds)
-    python -m pisrl.experiments.replicate --jobs 2             # worker processes (default: one per CPU)
-    python -m pisrl.experiments.replicate --scheduler tcp://127.0.0.1:8786   # an existing Dask scheduler
+    python -m pisrl.experiments.replicate --jobs 2             # worker processes (default: one per
+    CPU) python -m pisrl.experiments.replicate --scheduler tcp://127.0.0.1:8786   # an existing Dask
+    scheduler
     python -m pisrl.experiments.replicate --list               # the plan: units, keys, done or not
 
-Two steps. **Compute**: the plan's units (:mod:`pisrl.experiments.pipeline`) that are missing or out of date
-are run and saved in the cache (``.pisrl-cache/`` or ``--cache``). **Draw**: every selected
+Two steps. **Compute**: the plan's units (:mod:`pisrl.experiments.pipeline`) that are missing or out
+of date are run and saved in the cache (``.pisrl-cache/`` or ``--cache``). **Draw**: every selected
 ``replication/*.py`` script runs as plain Python in a subprocess with ``PISRL_RESULTS`` (the
 plan's index) and ``PISRL_OUT`` (the output folder) in its environment, reads the saved results
-and writes its PNG, data and manifest; then :mod:`pisrl.experiments.report` writes ``REPLICATION.md`` and
+and writes its PNG, data and manifest; then :mod:`pisrl.experiments.report` writes
+``REPLICATION.md`` and
 ``replication.csv``. Run from the repository root (the scripts are found in ``./replication``).
 
 The plan of a profile is built from the modules that exist: a learner that is not in the package
@@ -68,12 +71,12 @@ class Profile:
     budget_steps: int
     """simulator steps of every learning run (the competition's 6 000 000)"""
     step1: dict = field(default_factory=dict)
-    """overrides of :class:`pisrl.algorithm.fig3_imitation.Step1Config` (its defaults otherwise)"""
+    """overrides of :class:`pisrl.experiments.step1.Step1Config` (its defaults otherwise)"""
     step2: dict = field(default_factory=dict)
-    """overrides of :class:`pisrl.algorithm.fig6_improvement.ImprovementConfig` shared by every variant"""
+    """overrides of :class:`pisrl.experiments.step2.ImprovementConfig` shared by every variant"""
     step2_variants: tuple[str, ...] = ("literal", "variant", "literal-nosafety", "variant-nosafety")
-    """named step-2 configurations (:func:`pisrl.algorithm.fig6_improvement.variant`): Fig. 10 draws the first
-    two; the ``-nosafety`` ones are the safety ablation of the table"""
+    """named step-2 configurations (:func:`pisrl.experiments.step2.variant`): Fig. 10 draws the
+    first two; the ``-nosafety`` ones are the safety ablation of the table"""
     step2_seeds: int | None = None
     """replicates of the step-2 learners (None: ``seeds``); one step-2 run costs 1–3 minutes"""
     ablation_seeds: int = 3
@@ -175,10 +178,11 @@ def compute_baseline(config: dict, seed: int, out_dir: Path, inputs: dict, progr
 
 
 def compute_step1(config: dict, seed: int, out_dir: Path, inputs: dict, progress) -> None:
-    """Step 1 (Fig. 3) and its evaluations: :func:`pisrl.algorithm.fig3_imitation.run`."""
-    from pisrl.algorithm import fig3_imitation as imitation
+    """Step 1 (Fig. 3) and its evaluations: :func:`pisrl.experiments.step1.run`."""
 
-    imitation.run(imitation.Step1Config.from_dict(config), seed, out_dir, progress=progress)
+    from pisrl.experiments import step1
+
+    step1.run(step1.Step1Config.from_dict(config), seed, out_dir, progress=progress)
 
 
 def compute_evolution(config: dict, seed: int, out_dir: Path, inputs: dict, progress) -> None:
@@ -230,9 +234,7 @@ def plan_units(profile: Profile, root_seed: int) -> list[Unit]:
     eval_cost = 3 * p.eval_episodes * p.episode_steps
     step1 = _has("pisrl.algorithm.fig3_imitation", "run", "Step1Config")
     if step1:
-        from pisrl.algorithm import fig3_imitation as imitation
-
-        config = imitation.Step1Config(**p.step1).to_dict()
+        config = step1.Step1Config(**p.step1).to_dict()
         cost = (config["max_episodes"] + 3 * config["eval_episodes"]) * config["steps"]
         for r in range(p.seeds):
             name = f"step1/seed-{r}"
@@ -247,9 +249,9 @@ def plan_units(profile: Profile, root_seed: int) -> list[Unit]:
                 )
             )
     if _has("pisrl.algorithm.fig6_improvement", "compute", "ImprovementConfig", "variant"):
-        from pisrl.algorithm import fig6_improvement as improvement
+        from pisrl.experiments import step2
 
-        base = improvement.ImprovementConfig(**p.step2)
+        base = step2.ImprovementConfig(**p.step2)
         step2_seeds = p.seeds if p.step2_seeds is None else p.step2_seeds
         for r in range(step2_seeds):  # replicates outer: the first seeds of every variant first
             for v in p.step2_variants:
@@ -259,8 +261,8 @@ def plan_units(profile: Profile, root_seed: int) -> list[Unit]:
                     _unit(
                         "step2",
                         f"step2/{v}/seed-{r}",
-                        "pisrl.algorithm.fig6_improvement:compute",
-                        improvement.variant(v, base).to_dict(),
+                        "pisrl.experiments.step2:compute",
+                        step2.variant(v, base).to_dict(),
                         root_seed,
                         inputs=(f"step1/seed-{r}",) if step1 else (),
                         cost=base.budget_steps + eval_cost,

@@ -1,7 +1,7 @@
 """Speed of step 2: learning episodes per second at the case-base sizes that occur.
 
-Step 1 (``pisrl.algorithm.fig3_imitation`` defaults, θ = 0.141) leaves ≈ 40 000 cases; step 2 grows the case
-base towards μ = 81 000. Target: one 6 000 000-step learning run — 1 000 episodes — in
+Step 1 (``pisrl.algorithm.fig3_imitation`` defaults, θ = 0.141) leaves ≈ 40 000 cases; step 2 grows
+the case base towards μ = 81 000. Target: one 6 000 000-step learning run — 1 000 episodes — in
 under two minutes on one core, i.e. at least ≈ 8.3 learning episodes per second.
 """
 
@@ -10,15 +10,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from pisrl.algorithm import fig3_imitation as imitation
 from pisrl.algorithm import fig5_montecarlo as montecarlo
 from pisrl.algorithm.casebase import CaseBase
-from pisrl.algorithm.fig6_improvement import (
-    EpisodeBuffers,
-    ImprovementConfig,
-    learning_episode,
-    variant,
-)
+from pisrl.algorithm.fig6_improvement import EpisodeBuffers, learning_episode
+from pisrl.experiments.step1 import step1_case_base
+from pisrl.experiments.step2 import ImprovementConfig, variant
 
 pytestmark = pytest.mark.bench
 
@@ -26,7 +22,7 @@ pytestmark = pytest.mark.bench
 @pytest.fixture(scope="module")
 def step1() -> CaseBase:
     config = ImprovementConfig()
-    cb = imitation.step1_case_base(np.random.default_rng(0), theta=config.theta)
+    cb = step1_case_base(np.random.default_rng(0), theta=config.theta)
     montecarlo.monte_carlo_values(
         cb,
         theta=config.theta,
