@@ -2,11 +2,10 @@
 their outputs go.
 
 The results are the step-1 units of the replication plan (``python -m
-pisrl.experiments.replicate``): unit
-``step1/seed-<r>`` is one :func:`pisrl.experiments.step1.run` (Fig. 3 imitation with the step-1
-defaults,
-then evaluation episodes of the teacher, the case base and the pure case base on the same gusts).
-The figures draw replicate 0 (the paper shows one case base) and summarise all replicates.
+pisrl.experiments.replicate``): unit ``step1/seed-<r>`` is one :func:`pisrl.experiments.step1.run`
+(Fig. 3 imitation with the step-1 defaults, then evaluation episodes of the teacher, the case base
+and the pure case base on the same gusts). The figures draw replicate 0 (the paper shows one case
+base) and summarise all replicates.
 
 Under the pipeline (``$PISRL_RESULTS`` set) the scripts only read. Run by hand with no plan
 index at all, they first compute replicate 0 themselves — exactly as the pipeline would (same

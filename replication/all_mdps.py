@@ -12,18 +12,16 @@
 #
 # One table: for every 2009 training MDP, the teacher, evolution from the teacher's weights
 # (unshielded) and evolution under the envelope shield (`pisrl.comparators.shield`, defaults):
-# crashes
-# during the 6 000 000 learning steps and the return of the best controller flying alone over
-# 100 fresh episodes, mean over seeds with the 95 % percentile bootstrap interval (n is given:
+# crashes during the 6 000 000 learning steps and the return of the best controller flying alone
+# over 100 fresh episodes, mean over seeds with the 95 % percentile bootstrap interval (n is given:
 # MDP 1 has ten seeds, the others fewer, see `python -m pisrl.comparators.shield`). The two
-# evolutionary
-# learners of a replicate share their seed (common random numbers). PI-SRL is not in the table:
-# its step 1 and step 2 exist as units for MDP 1 only. The 2008 MDPs (constant wind) are added
-# as rows when their units exist (fewer seeds: they were cheap, not planned for ten).
+# evolutionary learners of a replicate share their seed (common random numbers). PI-SRL is not in
+# the table: its step 1 and step 2 exist as units for MDP 1 only. The 2008 MDPs (constant wind) are
+# added as rows when their units exist (fewer seeds: they were cheap, not planned for ten).
 #
 # Reads saved results only, through the pipeline's index (`python -m pisrl.experiments.replicate`
-# computes);
-# writes `all_mdps.csv`, `all_mdps.md` and `all_mdps.manifest.json` into `paper_figures/`.
+# computes); writes `all_mdps.csv`, `all_mdps.md` and `all_mdps.manifest.json` into
+# `paper_figures/`.
 
 # %%
 import csv

@@ -17,25 +17,22 @@
 # in learning and PI-SRL's later.
 #
 # Our evolutionary comparator is `pisrl.comparators.evolution` (a separable CMA-ES over small
-# feed-forward
-# controllers, each candidate flown for one real episode of 2009 MDP 1, 6 000 000 steps). Its
-# operators are ours (the winner's are not in the paper), from two starts:
+# feed-forward controllers, each candidate flown for one real episode of 2009 MDP 1, 6 000 000
+# steps). Its operators are ours (the winner's are not in the paper), from two starts:
 #
 # * **from random weights** (no prior knowledge: what the paper says the winner did);
 # * **from the teacher's weights** on the teacher's own linear structure.
 #
 # PI-SRL's runs come from `pisrl.algorithm.fig6_improvement` (the same learner contract): the
-# pipeline's step-2
-# units. They are drawn when the results index holds them; the figure shows the evolutionary runs
-# alone otherwise.
+# pipeline's step-2 units. They are drawn when the results index holds them; the figure shows the
+# evolutionary runs alone otherwise.
 #
 # Computing and drawing are separate. A run is one unit of `pisrl.experiments.pipeline`
 # (`evolution/<start>/seed-<r>`, computed by `pisrl.experiments.replicate:compute_evolution`, i.e.
 # `pisrl.comparators.evolution.run(config, seed, out_dir)`), cached by configuration, seed and code
-# version,
-# resumed when interrupted. `draw(ctx)` reads only saved results, through the index the pipeline
-# passes (`$PISRL_RESULTS`). Run by hand, `python replication/fig10_evolution.py [--profile paper]
-# [--jobs 2]` first computes the evolutionary units of the profile (the same units, seeds and
+# version, resumed when interrupted. `draw(ctx)` reads only saved results, through the index the
+# pipeline passes (`$PISRL_RESULTS`). Run by hand, `python replication/fig10_evolution.py [--profile
+# paper] [--jobs 2]` first computes the evolutionary units of the profile (the same units, seeds and
 # cache folders as `nox -s figures`), then draws.
 
 # %%
@@ -380,9 +377,8 @@ def print_table(summary: list[dict]) -> None:
 # Inside the pipeline (`$PISRL_RESULTS` set) this only draws. By hand it first computes the
 # profile's evolutionary units — the same names, seeds, configurations and cache folders as
 # `python -m pisrl.experiments.replicate` — writes their index
-# `.pisrl-cache/runs/fig10-<profile>-<seed>.json`
-# and draws from it (PI-SRL's curves then come from the pipeline's own index, if you draw with
-# `PISRL_RESULTS` pointing at it).
+# `.pisrl-cache/runs/fig10-<profile>-<seed>.json` and draws from it (PI-SRL's curves then come from
+# the pipeline's own index, if you draw with `PISRL_RESULTS` pointing at it).
 
 
 # %%

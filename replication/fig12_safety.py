@@ -27,9 +27,8 @@
 # The shielded learners share their seeds with `evolution/teacher/seed-<r>` (common random
 # numbers). The script reads saved results only, through the pipeline's index
 # (`python -m pisrl.experiments.replicate` computes them); a learner without results is listed as
-# missing.
-# Writes `fig12_safety.png`, `fig12_safety.csv` (one row per learner), `fig12_safety.npz` (per
-# seed) and `fig12_safety.manifest.json`.
+# missing. Writes `fig12_safety.png`, `fig12_safety.csv` (one row per learner), `fig12_safety.npz`
+# (per seed) and `fig12_safety.manifest.json`.
 
 # %%
 import csv

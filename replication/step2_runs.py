@@ -3,14 +3,13 @@
 #
 # One unit per variant × replicate (`pisrl.experiments.step2.VARIANTS`), computed through
 # `pisrl.experiments.pipeline` into `.pisrl-cache/` (resumable, cached by configuration, seed and
-# code).
-# Replicate r of every variant uses one seed, `pipeline.unit_seed(root, f"step2/seed-{r}")`, so all
-# variants of a replicate start from the same step-1 case base (D17, built from the seed's
+# code). Replicate r of every variant uses one seed, `pipeline.unit_seed(root, f"step2/seed-{r}")`,
+# so all variants of a replicate start from the same step-1 case base (D17, built from the seed's
 # "step1" child) and fly the same gusts (common random numbers, `pisrl.algorithm.fig6_improvement`'s
-# spawn tree).
-# The index is written as `.pisrl-cache/runs/<--index>-<root seed>.json`; `fig10_pisrl.py`,
-# `fig11_actions.py` and `step2_table.py` read `step2`, `step2-seeds`, `step2-extra` and
-# `step2-seeds-more` (one unit folder per name, shared between indexes). The measurement:
+# spawn tree). The index is written as `.pisrl-cache/runs/<--index>-<root seed>.json`;
+# `fig10_pisrl.py`, `fig11_actions.py` and `step2_table.py` read `step2`, `step2-seeds`,
+# `step2-extra` and `step2-seeds-more` (one unit folder per name, shared between indexes). The
+# measurement:
 #
 #     python replication/step2_runs.py --seeds 2 --jobs 2 --index step2
 #     python replication/step2_runs.py --seeds 10 --jobs 2 --index step2-seeds \

@@ -15,9 +15,8 @@
 # learning (mean of the first and last 20 learning episodes), and the greedy case-base policy's
 # return over 100 fresh seeded episodes against the baseline's on the same gusts (paired), with
 # the mean, the IQM and a 95 % percentile-bootstrap CI over replicates
-# (`pisrl.experiments.stats.summarize`,
-# 2000 resamples; n stated). Reads saved results only; writes `step2_table.{csv,json,md}` and
-# `step2_table.manifest.json`.
+# (`pisrl.experiments.stats.summarize`, 2000 resamples; n stated). Reads saved results only; writes
+# `step2_table.{csv,json,md}` and `step2_table.manifest.json`.
 
 # %%
 from __future__ import annotations

@@ -21,6 +21,7 @@ pytestmark = pytest.mark.skipif(not PAGES, reason="docs/ is not in this tree")
 ROLE = re.compile(r"\{py:(?:func|mod|class|data|meth|attr)\}`~?([A-Za-z_][\w.]*)`")
 FILE = re.compile(r"^```\{(?:image|include|figure)\} (\S+)", re.MULTILINE)
 DECISION = re.compile(r"^\(d(\d+)\)=$", re.MULTILINE)
+SCRIPT = re.compile(r"`(replication/[\w/]+\.py)")
 
 
 def _resolve(name: str) -> object:
@@ -56,6 +57,12 @@ def test_every_image_and_included_file_exists():
             found += 1
             assert (page.parent / target).resolve().is_file(), f"{page.name}: {target}"
     assert found >= 9  # Figs. 7-12, the θ sweep, the other MDPs, the verdict table
+
+
+def test_every_script_the_pages_name_exists():
+    named = {s for page in PAGES for s in SCRIPT.findall(page.read_text(encoding="utf-8"))}
+    assert len(named) >= 8  # the figure pages name the scripts that draw them
+    assert sorted(s for s in named if not (ROOT / s).is_file()) == []
 
 
 def test_every_decision_cited_in_the_package_is_defined():

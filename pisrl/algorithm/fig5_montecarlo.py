@@ -27,10 +27,9 @@ Decisions (numbered in ``docs/decisions.md``):
   of step 1 and their simulator steps count against step 2's budget (``improvement``).
 
 :func:`cb_policy_episode` flies the same greedy policy as
-:func:`pisrl.algorithm.fig3_imitation.policy_episode`
-(``policy="case_base"``) with Fig. 5's visit bookkeeping added; ``tests/test_montecarlo.py`` proves
-that both give the same returns. Evaluations of a case base use
-:func:`pisrl.experiments.evaluation.evaluate`.
+:func:`pisrl.algorithm.fig3_imitation.policy_episode` (``policy="case_base"``) with Fig. 5's visit
+bookkeeping added; ``tests/test_montecarlo.py`` proves that both give the same returns. Evaluations
+of a case base use :func:`pisrl.experiments.evaluation.evaluate`.
 """
 
 from __future__ import annotations
@@ -61,10 +60,9 @@ def cb_policy_episode(
     """One episode of the case base's greedy policy π (Fig. 5's "generate an episode using π").
 
     ``data`` a :class:`~pisrl.algorithm.casebase.CaseBaseData`; ``gusts`` (n, 6) standard normals,
-    one row
-    per control step (n ≤ 6000 is the episode length); ``episode`` the episode number for D2 when
-    ``mark``. Outputs: ``first_step`` (C,) int64 — must hold −1 for every slot on entry; the first
-    step at which each slot was the nearest case within θ is written there — ``visited`` (n,)
+    one row per control step (n ≤ 6000 is the episode length); ``episode`` the episode number for D2
+    when ``mark``. Outputs: ``first_step`` (C,) int64 — must hold −1 for every slot on entry; the
+    first step at which each slot was the nearest case within θ is written there — ``visited`` (n,)
     int64, the visited slots in order of first visit, ``rewards`` (n,) the reward of each step.
     Returns ``(steps, crashed, n_visited, teacher_steps)``.
     """

@@ -2,10 +2,10 @@
 
 PI-SRL's idea — the safe teacher acts wherever the learner is outside what it knows — is not
 tied to a case base. Here it is put around the evolutionary learner of
-:mod:`pisrl.comparators.evolution`
-(separable CMA-ES, started at the teacher's weights, the same budget, seeding and files): every
-candidate flies its real episode under a **shield**, and the teacher takes over when the state
-leaves a safe region. This is the project's own contribution, not the paper's.
+:mod:`pisrl.comparators.evolution` (separable CMA-ES, started at the teacher's weights, the same
+budget, seeding and files): every candidate flies its real episode under a **shield**, and the
+teacher takes over when the state leaves a safe region. This is the project's own contribution, not
+the paper's.
 
 One candidate episode (:func:`shielded_episode`)
 ------------------------------------------------
@@ -18,25 +18,23 @@ At every step t, before acting, the shield tests the state s_t:
 Shields (``ShieldConfig.shield``):
 
 * ``"envelope"`` — fractions of the crash limits of ``docs/simulator.md`` §3, per state group, on
-  the same
-  quantities as the crash test: outside when any world velocity ``|v_i|`` > ``velocity``·5 m/s, any
-  horizontal world position ``|p_N|``, ``|p_E|`` > ``position``·20 m (``|p_D|`` too under
-  ``full_altitude``),
-  any body rate ``|ω_i|`` > ``rate``·4π rad/s (the competition's 2·3.1415·2), or the tilt — the
-  rotation angle 2·acos ``|q_w|`` from level — > ``attitude``·30° (the crash limit ``|q_w|`` < cos
-  15°). The teacher itself, over five gusty episodes of MDP 1, reached 0.35 (velocity, in its first
-  seconds), 0.19 (position), 0.013 (rates) and 0.61 (tilt: it leans into the crosswind) of these
-  limits, 0.09/0.19/0.004/0.52 at its 99th percentile: the defaults (0.3, 0.3, 0.12, 0.75, the
-  prototype's) leave room for any teacher-like flight except its rare fastest moments.
+  the same quantities as the crash test: outside when any world velocity ``|v_i|`` > ``velocity``·5
+  m/s, any horizontal world position ``|p_N|``, ``|p_E|`` > ``position``·20 m (``|p_D|`` too under
+  ``full_altitude``), any body rate ``|ω_i|`` > ``rate``·4π rad/s (the competition's 2·3.1415·2), or
+  the tilt — the rotation angle 2·acos ``|q_w|`` from level — > ``attitude``·30° (the crash limit
+  ``|q_w|`` < cos 15°). The teacher itself, over five gusty episodes of MDP 1, reached 0.35
+  (velocity, in its first seconds), 0.19 (position), 0.013 (rates) and 0.61 (tilt: it leans into the
+  crosswind) of these limits, 0.09/0.19/0.004/0.52 at its 99th percentile: the defaults (0.3, 0.3,
+  0.12, 0.75, the prototype's) leave room for any teacher-like flight except its rare fastest
+  moments.
 * ``"safety"`` — the paper's own safety function (Sec. II): outside when the distance of Eq. 1
   (raw 12 observations) to the nearest state visited by an accepted controller is ≥ θ, with the
   exact nearest neighbour of :mod:`pisrl.algorithm.casebase`. The states are seeded by
-  ``seed_episodes``
-  flights of the teacher, added by Fig. 3's rule (a state at distance ≥ θ is added), and grow
-  with every uncrashed learning episode ("accepted": the candidate and, after a takeover, the
-  teacher flew it without a crash): each of its visited states at distance ≥ ``add_radius``·θ
-  is added, in order, until ``max_cases`` (then the set is frozen; nothing is ever deleted).
-  ``add_radius`` < 1 matters: while the candidate acts every state is within θ (else the
+  ``seed_episodes`` flights of the teacher, added by Fig. 3's rule (a state at distance ≥ θ is
+  added), and grow with every uncrashed learning episode ("accepted": the candidate and, after a
+  takeover, the teacher flew it without a crash): each of its visited states at distance ≥
+  ``add_radius``·θ is added, in order, until ``max_cases`` (then the set is frozen; nothing is ever
+  deleted). ``add_radius`` < 1 matters: while the candidate acts every state is within θ (else the
   teacher would act), so with 1 only the teacher's recoveries could widen the known region.
 
 **Hand-back** (``handback_steps``): None (the default) — never: after the first takeover the
@@ -463,12 +461,11 @@ def run(config: ShieldConfig, seed: int, out_dir: Path, *, progress=None) -> ev.
     """Evolve shielded controllers on ``config.mdp`` until ``config.budget_steps`` are flown.
 
     The contract of :func:`pisrl.comparators.evolution.run`: ``checkpoint.json`` (with the visited
-    states in
-    ``checkpoint-cases-<episodes>.npz``) every ``checkpoint_every`` episodes at a generation
-    boundary; at the end ``curve.npz`` (per episode: returns, crashed, steps, generation,
+    states in ``checkpoint-cases-<episodes>.npz``) every ``checkpoint_every`` episodes at a
+    generation boundary; at the end ``curve.npz`` (per episode: returns, crashed, steps, generation,
     candidate, fitness, takeover, teacher_steps, cases), ``best.npz``, ``cases.npz`` (safety) and,
-    last, ``result.json``. Every file is a pure function of (config, seed); a resumed run ends
-    with the same bytes as an uninterrupted one; a finished ``out_dir`` is returned as saved.
+    last, ``result.json``. Every file is a pure function of (config, seed); a resumed run ends with
+    the same bytes as an uninterrupted one; a finished ``out_dir`` is returned as saved.
     """
     if not isinstance(config, ShieldConfig):
         raise TypeError(f"config must be a ShieldConfig, got {type(config).__name__}")
@@ -688,9 +685,8 @@ def plan_units(
 
 def main(argv=None) -> int:
     """``python -m pisrl.comparators.shield [--jobs 2] [--root-seed 2012] [--only PREFIX …]``:
-    compute the
-    units of :func:`plan_units` into ``.pisrl-cache`` (most wanted first) and write the index
-    ``runs/shield-<root seed>.json``, which also lists the units of the ``paper`` and
+    compute the units of :func:`plan_units` into ``.pisrl-cache`` (most wanted first) and write the
+    index ``runs/shield-<root seed>.json``, which also lists the units of the ``paper`` and
     ``fig10-paper`` indexes found there (step 2, evolution), for Figure 12 to read."""
     import argparse
 

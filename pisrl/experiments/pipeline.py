@@ -207,8 +207,8 @@ class Unit:
     unit's name to its (complete) result folder, and ``progress`` either ``None`` or a callable
     ``progress(episode, last_return, crashes, steps_done, budget_steps)``. It writes its result
     files into ``out_dir`` (atomically, see :mod:`pisrl.experiments.storage`); it may keep
-    checkpoints there
-    and must resume from them. ``cost`` is an estimate of the work (simulator steps) for the ETA.
+    checkpoints there and must resume from them. ``cost`` is an estimate of the work (simulator
+    steps) for the ETA.
     """
 
     kind: str

@@ -1,24 +1,22 @@
 """The whole replication from one command: compute every result, draw every figure, write the table.
 
-Usage::
+Usage (``python -m pisrl.experiments.replicate`` followed by)::
 
-    python -m pisrl.experiments.replicate                      # the paper profile → paper_figures/
-    python -m pisrl.experiments.replicate --profile smoke      # tiny budgets, →
-    .pisrl-cache/figures-smoke/
-    python -m pisrl.experiments.replicate --figures 7,10       # only what Figures 7 and 10 need
-    python -m pisrl.experiments.replicate --only-draw          # redraw from saved results (seconds)
-    python -m pisrl.experiments.replicate --jobs 2             # worker processes (default: one per
-    CPU) python -m pisrl.experiments.replicate --scheduler tcp://127.0.0.1:8786   # an existing Dask
-    scheduler
-    python -m pisrl.experiments.replicate --list               # the plan: units, keys, done or not
+    (no option)                         # the paper profile → paper_figures/
+    --profile smoke                     # tiny budgets, → .pisrl-cache/figures-smoke/
+    --figures 7,10                      # only what Figures 7 and 10 need
+    --only-draw                         # redraw from saved results (seconds)
+    --jobs 2                            # worker processes (default: one per CPU)
+    --scheduler tcp://127.0.0.1:8786    # an existing Dask scheduler
+    --list                              # the plan: units, keys, done or not
 
 Two steps. **Compute**: the plan's units (:mod:`pisrl.experiments.pipeline`) that are missing or out
 of date are run and saved in the cache (``.pisrl-cache/`` or ``--cache``). **Draw**: every selected
 ``replication/*.py`` script runs as plain Python in a subprocess with ``PISRL_RESULTS`` (the
 plan's index) and ``PISRL_OUT`` (the output folder) in its environment, reads the saved results
 and writes its PNG, data and manifest; then :mod:`pisrl.experiments.report` writes
-``REPLICATION.md`` and
-``replication.csv``. Run from the repository root (the scripts are found in ``./replication``).
+``REPLICATION.md`` and ``replication.csv``. Run from the repository root (the scripts are found in
+``./replication``).
 
 The plan of a profile is built from the modules that exist: a learner that is not in the package
 yet simply has no units, and the table says so.

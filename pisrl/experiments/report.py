@@ -22,9 +22,8 @@ qualitative tests of each row apply them, and the table prints the rule a row us
 * **no results**: the units a row needs have not been computed (or their module is not there).
 
 Intervals are percentile-bootstrap 95 % intervals of the mean (:mod:`pisrl.experiments.stats`), over
-seeds
-where a row has seeds, over episodes for a single evaluation; the bootstrap's generator is seeded
-from the row id, so the same results give the same table.
+seeds where a row has seeds, over episodes for a single evaluation; the bootstrap's generator is
+seeded from the row id, so the same results give the same table.
 """
 
 from __future__ import annotations

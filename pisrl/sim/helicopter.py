@@ -526,10 +526,9 @@ def rollout(
     """Fly one episode from the start state.
 
     ``policy`` is ``"baseline"`` (the teacher, :mod:`pisrl.sim.teacher`), an open-loop ``(steps,
-    4)``
-    action array, or a callable ``obs -> action``. ``wind``: see :func:`as_wind`. ``normals`` is
-    ``None`` (noise-free) or a ``(steps, 6)`` array of standard normals, one row per control step.
-    The episode stops at a crash; ``full_altitude`` adds the altitude crash test (§7).
+    4)`` action array, or a callable ``obs -> action``. ``wind``: see :func:`as_wind`. ``normals``
+    is ``None`` (noise-free) or a ``(steps, 6)`` array of standard normals, one row per control
+    step. The episode stops at a crash; ``full_altitude`` adds the altitude crash test (§7).
     """
     steps = _check_steps(steps)
     coeffs = as_wind(wind)
