@@ -193,7 +193,8 @@ print(f"\nrule: the largest θ with no crash and a gap of at most {100 * CONFIG[
 print(f"chosen θ = {chosen}   (pisrl.experiments.step1.THETA = {step1.THETA})")
 if not SMOKE and chosen != step1.THETA:
     print(
-        "WARNING: the rule's choice differs from pisrl.experiments.step1.THETA; update the constant."
+        "WARNING: the rule's choice differs from pisrl.experiments.step1.THETA; "
+        "update the constant."
     )
 
 buf = io.StringIO()

@@ -18,8 +18,9 @@ case was the nearest case within θ at some step, or was created or replaced, in
   above μ after step 4, the least recently used cases are deleted (ties: the oldest, i.e. the
   smallest id, first) until ‖CB‖ = μ. ``hard_cap=False`` is the literal listing.
 
-:func:`manage` is compiled and works on :class:`~pisrl.algorithm.casebase.CaseBaseData`, so that the kernels
-of Fig. 3 and Fig. 6 call it after every addition; :func:`manage_case_base` wraps it for Python.
+:func:`manage` is compiled and works on :class:`~pisrl.algorithm.casebase.CaseBaseData`, so that
+the kernels of Fig. 3 and Fig. 6 call it after every addition; :func:`manage_case_base` wraps it
+for Python.
 """
 
 from __future__ import annotations
@@ -99,7 +100,8 @@ def manage(data, episode, mu, phi, hard_cap):
 
 
 def manage_case_base(case_base: CaseBase, episode: int, management: Management) -> int:
-    """Fig. 4 on a :class:`~pisrl.algorithm.casebase.CaseBase`; returns the number of cases deleted."""
+    """Fig. 4 on a :class:`~pisrl.algorithm.casebase.CaseBase`; returns the number of cases
+    deleted."""
     return int(
         manage(
             case_base.data,

@@ -206,8 +206,9 @@ class Unit:
     ``function(config, seed, out_dir, inputs, progress)`` with ``inputs`` mapping each input
     unit's name to its (complete) result folder, and ``progress`` either ``None`` or a callable
     ``progress(episode, last_return, crashes, steps_done, budget_steps)``. It writes its result
-    files into ``out_dir`` (atomically, see :mod:`pisrl.experiments.storage`); it may keep checkpoints there
-    and must resume from them. ``cost`` is an estimate of the work (simulator steps) for the ETA.
+    files into ``out_dir`` (atomically, see :mod:`pisrl.experiments.storage`); it may keep
+    checkpoints there and must resume from them. ``cost`` is an estimate of the work (simulator
+    steps) for the ETA.
     """
 
     kind: str
@@ -820,12 +821,14 @@ class DrawContext:
         u = self[name]
         if not u.complete:
             raise FileNotFoundError(
-                f"the results of {name!r} are missing in {u.dir}; run `python -m pisrl.experiments.replicate`"
+                f"the results of {name!r} are missing in {u.dir}; "
+                "run `python -m pisrl.experiments.replicate`"
             )
         return u.dir
 
     def manifest(self, *, config: Mapping, seeds, units: Iterable[str], extra=None) -> dict:
-        """:func:`pisrl.experiments.storage.manifest` plus the keys of the units a figure was drawn from.
+        """:func:`pisrl.experiments.storage.manifest` plus the keys of the units a figure was drawn
+        from.
 
         The wall time is the sum of the units' compute times (from their ``timing.json``).
         """
