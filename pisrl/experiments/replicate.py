@@ -1,21 +1,22 @@
 """The whole replication from one command: compute every result, draw every figure, write the table.
 
-Usage::
+Usage (``python -m pisrl.experiments.replicate`` followed by)::
 
-    python -m pisrl.experiments.replicate                      # the paper profile → paper_figures/
-    python -m pisrl.experiments.replicate --profile smoke      # tiny budgets, → .pisrl-cache/figures-smoke/
-    python -m pisrl.experiments.replicate --figures 7,10       # only what Figures 7 and 10 need
-    python -m pisrl.experiments.replicate --only-draw          # redraw from saved results (seconds)
-    python -m pisrl.experiments.replicate --jobs 2             # worker processes (default: one per CPU)
-    python -m pisrl.experiments.replicate --scheduler tcp://127.0.0.1:8786   # an existing Dask scheduler
-    python -m pisrl.experiments.replicate --list               # the plan: units, keys, done or not
+    (no option)                         # the paper profile → paper_figures/
+    --profile smoke                     # tiny budgets, → .pisrl-cache/figures-smoke/
+    --figures 7,10                      # only what Figures 7 and 10 need
+    --only-draw                         # redraw from saved results (seconds)
+    --jobs 2                            # worker processes (default: one per CPU)
+    --scheduler tcp://127.0.0.1:8786    # an existing Dask scheduler
+    --list                              # the plan: units, keys, done or not
 
-Two steps. **Compute**: the plan's units (:mod:`pisrl.experiments.pipeline`) that are missing or out of date
-are run and saved in the cache (``.pisrl-cache/`` or ``--cache``). **Draw**: every selected
+Two steps. **Compute**: the plan's units (:mod:`pisrl.experiments.pipeline`) that are missing or out
+of date are run and saved in the cache (``.pisrl-cache/`` or ``--cache``). **Draw**: every selected
 ``replication/*.py`` script runs as plain Python in a subprocess with ``PISRL_RESULTS`` (the
 plan's index) and ``PISRL_OUT`` (the output folder) in its environment, reads the saved results
-and writes its PNG, data and manifest; then :mod:`pisrl.experiments.report` writes ``REPLICATION.md`` and
-``replication.csv``. Run from the repository root (the scripts are found in ``./replication``).
+and writes its PNG, data and manifest; then :mod:`pisrl.experiments.report` writes
+``REPLICATION.md`` and ``replication.csv``. Run from the repository root (the scripts are found in
+``./replication``).
 
 The plan of a profile is built from the modules that exist: a learner that is not in the package
 yet simply has no units, and the table says so.
@@ -35,7 +36,7 @@ import tempfile
 import time
 from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -68,12 +69,12 @@ class Profile:
     budget_steps: int
     """simulator steps of every learning run (the competition's 6 000 000)"""
     step1: dict = field(default_factory=dict)
-    """overrides of :class:`pisrl.experiments.step1.Step1Config` (issue 3's defaults otherwise)"""
+    """overrides of :class:`pisrl.experiments.step1.Step1Config` (its defaults otherwise)"""
     step2: dict = field(default_factory=dict)
     """overrides of :class:`pisrl.experiments.step2.ImprovementConfig` shared by every variant"""
     step2_variants: tuple[str, ...] = ("literal", "variant", "literal-nosafety", "variant-nosafety")
-    """named step-2 configurations (:func:`pisrl.experiments.step2.variant`): Fig. 10 draws the first
-    two; the ``-nosafety`` ones are the safety ablation of the table"""
+    """named step-2 configurations (:func:`pisrl.experiments.step2.variant`): Fig. 10 draws the
+    first two; the ``-nosafety`` ones are the safety ablation of the table"""
     step2_seeds: int | None = None
     """replicates of the step-2 learners (None: ``seeds``); one step-2 run costs 1–3 minutes"""
     ablation_seeds: int = 3
@@ -93,23 +94,34 @@ class Profile:
 
 ALL_MDPS = tuple(f"{y}-{i}" for y in (2009, 2008) for i in range(10))
 
+#: The paper's scale.
+PAPER = Profile(
+    name="paper",
+    description="the paper's scale: 100-episode evaluations, 6 000 000-step learning runs, "
+    "10 seeds per learner (the first 2 drawn in Fig. 10), 5 per ablation and 3 per other MDP",
+    eval_episodes=100,
+    baseline_mdps=ALL_MDPS,
+    seeds=10,
+    curve_runs=2,
+    budget_steps=6_000_000,
+    ablation_seeds=5,
+    mdp_seeds=3,
+    step1={"eval_episodes": 100},
+    step2={"budget_steps": 6_000_000, "eval_episodes": 100},
+    evolution={"budget_steps": 6_000_000, "eval_episodes": 100, "final_episodes": 100},
+)
+
 PROFILES = {
-    "paper": Profile(
-        name="paper",
-        description="the paper's scale: 100-episode evaluations, 6 000 000-step learning runs, "
-        "10 seeds per learner but 4 for PI-SRL's step 2 (the first 2 drawn in Fig. 10), 2 per "
-        "ablation and 1 per other MDP: what fits in well under an hour on two cores",
-        eval_episodes=100,
-        baseline_mdps=ALL_MDPS,
-        seeds=10,
-        curve_runs=2,
-        budget_steps=6_000_000,
-        step2_seeds=4,
-        ablation_seeds=2,
+    "paper": PAPER,
+    "quick": replace(
+        PAPER,
+        name="quick",
+        description="the paper profile's figures and budgets with 3 seeds per learner, 1 per "
+        "ablation and per other MDP: a first look in a few minutes on two cores",
+        seeds=3,
+        ablation_seeds=1,
         mdp_seeds=1,
-        step1={"eval_episodes": 100},
-        step2={"budget_steps": 6_000_000, "eval_episodes": 100},
-        evolution={"budget_steps": 6_000_000, "eval_episodes": 100, "final_episodes": 100},
+        default_out="figures-quick",  # relative to the cache folder
     ),
     "smoke": Profile(
         name="smoke",
@@ -175,7 +187,7 @@ def compute_baseline(config: dict, seed: int, out_dir: Path, inputs: dict, progr
 
 
 def compute_step1(config: dict, seed: int, out_dir: Path, inputs: dict, progress) -> None:
-    """Step 1 (Fig. 3) and its evaluations: :func:`pisrl.experiments.step1.run` (issue 3)."""
+    """Step 1 (Fig. 3) and its evaluations: :func:`pisrl.experiments.step1.run`."""
 
     from pisrl.experiments import step1
 
@@ -183,10 +195,63 @@ def compute_step1(config: dict, seed: int, out_dir: Path, inputs: dict, progress
 
 
 def compute_evolution(config: dict, seed: int, out_dir: Path, inputs: dict, progress) -> None:
-    """Fig. 10's comparator: one run of :func:`pisrl.comparators.evolution.run` (issue 6)."""
+    """Fig. 10's comparator: one run of :func:`pisrl.comparators.evolution.run`."""
     from pisrl.comparators import evolution
 
     evolution.run(evolution.EvolutionConfig.from_dict(config), seed, out_dir, progress=progress)
+
+
+#: Seconds of one core per unit of cost (a simulator step) for each kind of unit, measured on
+#: a 2-core x86-64 machine; :func:`estimate` prefers the rates of the units the cache holds.
+SECONDS_PER_STEP = {
+    "baseline": 0.4e-6,
+    "step1": 2.0e-6,
+    "step2": 12e-6,
+    "evolution": 3e-6,
+    "shield": 4e-6,
+}
+
+
+def estimate(plan: Plan, names: Sequence[str], workers: int) -> dict:
+    """The plan's cost before computing: for the units of ``names`` still to compute, their
+    simulator steps and the seconds of work they should take, per kind and in all, and the wall
+    time on ``workers`` parallel workers (the work divided among them, at least the longest unit).
+
+    Each kind's rate (seconds per simulator step) is measured from the finished units of that
+    kind in the cache (their ``timing.json``) when there are any, else :data:`SECONDS_PER_STEP`.
+    """
+    todo = [n for n in plan.subset(names) if not plan.is_complete(n)]
+    done_time: dict[str, float] = {}
+    done_cost: dict[str, float] = {}
+    for n in plan.subset(names):
+        if n in todo:
+            continue
+        with contextlib.suppress(OSError, ValueError, KeyError, TypeError):
+            wall = float(storage.read_json(plan.folder(n) / "timing.json")["wall_time_s"])
+            kind = plan.units[n].kind
+            done_time[kind] = done_time.get(kind, 0.0) + wall
+            done_cost[kind] = done_cost.get(kind, 0.0) + plan.units[n].cost
+    kinds: dict[str, dict] = {}
+    longest = 0.0
+    for n in todo:
+        u = plan.units[n]
+        measured = done_cost.get(u.kind, 0.0) > 0
+        rate = done_time[u.kind] / done_cost[u.kind] if measured else None
+        rate = rate or SECONDS_PER_STEP.get(u.kind, max(SECONDS_PER_STEP.values()))
+        k = kinds.setdefault(u.kind, {"units": 0, "steps": 0.0, "seconds": 0.0})
+        k["units"] += 1
+        k["steps"] += u.cost
+        k["seconds"] += u.cost * rate
+        k["rate"] = "measured" if measured else "default"
+        longest = max(longest, u.cost * rate)
+    work = sum(k["seconds"] for k in kinds.values())
+    return {
+        "units": len(todo),
+        "steps": sum(k["steps"] for k in kinds.values()),
+        "work_s": work,
+        "wall_s": max(work / max(1, workers), longest),
+        "kinds": kinds,
+    }
 
 
 def _has(module: str, *attrs: str) -> bool:
@@ -265,7 +330,7 @@ def plan_units(profile: Profile, root_seed: int) -> list[Unit]:
                         root_seed,
                         inputs=(f"step1/seed-{r}",) if has_step1 else (),
                         cost=base.budget_steps + eval_cost,
-                        # every variant of replicate r flies the same gusts (issue 4's CRN)
+                        # every variant of replicate r flies the same gusts (common random numbers)
                         seed_name=f"step2/seed-{r}",
                     )
                 )
@@ -596,6 +661,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         for n in plan.subset(wanted):
             state = "done" if plan.is_complete(n) else "to do"
             _say(f"{state:6} {n:34} {plan.keys[n]}  {plan.folder(n).relative_to(plan.cache)}")
+        cost = estimate(plan, wanted, opts.jobs)
+        print(  # on stderr: stdout is the list, a line per unit
+            f"to compute: {cost['units']} unit(s), {cost['steps']:.3g} simulator steps, about "
+            f"{pipeline.format_duration(cost['work_s'])} of work, "
+            f"{pipeline.format_duration(cost['wall_s'])} on {opts.jobs} worker(s) (estimate)",
+            file=sys.stderr,
+        )
         return 0
 
     if opts.mode != "draw":
@@ -614,6 +686,19 @@ def main(argv: Sequence[str] | None = None) -> int:
         previous = storage.read_json(index_path).get("last_compute") or {}
 
     if opts.mode != "draw":
+        workers = opts.jobs if opts.scheduler is None else None
+        cost = estimate(plan, wanted, workers or 1)
+        if cost["units"]:
+            per_kind = ", ".join(
+                f"{k} {v['units']}" for k, v in sorted(cost["kinds"].items(), key=lambda kv: kv[0])
+            )
+            where = f"on {workers} worker(s)" if workers else "on one worker (a cluster: less)"
+            _say(
+                f"plan: {cost['units']} unit(s) to compute ({per_kind}), "
+                f"{cost['steps']:.3g} simulator steps, about "
+                f"{pipeline.format_duration(cost['work_s'])} of work: "
+                f"{pipeline.format_duration(cost['wall_s'])} {where} (estimate)"
+            )
         if opts.scheduler is not None:
             executor = pipeline.DaskExecutor(opts.scheduler, timeout_s=opts.scheduler_timeout_s)
         else:

@@ -1,4 +1,4 @@
-"""The RL-Competition generalized helicopter hovering simulator (spec ``helicopter.md``).
+"""The RL-Competition generalized helicopter hovering simulator (``docs/simulator.md``).
 
 The dynamics are a pure function of (state, action, six standard normals, wind): the random
 source stays outside the compiled kernels, so that a test can feed an explicit array of normals
@@ -196,7 +196,7 @@ def control_step(state, t, action, xi, wind, full_altitude):
 
     ``t`` is the number of control steps already taken, ``action`` the agent's 4 actions
     (clipped here to [−1, 1]), ``xi`` six standard normals for the gusts, ``wind`` the eight
-    coefficients of :func:`as_wind`, ``full_altitude`` adds |p_D| > 20 to the crash test.
+    coefficients of :func:`as_wind`, ``full_altitude`` adds ``|p_D| > 20`` to the crash test.
     """
     return _advance(state, t, action, xi, wind, _NO_TABLE, full_altitude)
 
@@ -534,10 +534,10 @@ def rollout(
 ) -> Rollout:
     """Fly one episode from the start state.
 
-    ``policy`` is ``"baseline"`` (the teacher, :mod:`pisrl.sim.teacher`), an open-loop ``(steps, 4)``
-    action array, or a callable ``obs -> action``. ``wind``: see :func:`as_wind`. ``normals`` is
-    ``None`` (noise-free) or a ``(steps, 6)`` array of standard normals, one row per control step.
-    The episode stops at a crash; ``full_altitude`` adds the altitude crash test (§7).
+    ``policy`` is ``"baseline"`` (the teacher, :mod:`pisrl.sim.teacher`), an open-loop ``(steps,
+    4)`` action array, or a callable ``obs -> action``. ``wind``: see :func:`as_wind`. ``normals``
+    is ``None`` (noise-free) or a ``(steps, 6)`` array of standard normals, one row per control
+    step. The episode stops at a crash; ``full_altitude`` adds the altitude crash test (§7).
     """
     steps = _check_steps(steps)
     coeffs = as_wind(wind)
