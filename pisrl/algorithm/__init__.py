@@ -1,6 +1,8 @@
 """PI-SRL itself: the case base (Eq. 1) and one module per figure of the paper.
 
 * :mod:`pisrl.algorithm.casebase` — cases (s, a, V) with exact nearest-neighbour retrieval;
+* :mod:`pisrl.algorithm.safety` — the safety function's step (a known case acts, else the
+  teacher), compiled once for every kernel;
 * :mod:`pisrl.algorithm.fig3_imitation` — Fig. 3, step 1: imitating the teacher;
 * :mod:`pisrl.algorithm.fig4_management` — Fig. 4: case-base management;
 * :mod:`pisrl.algorithm.fig5_montecarlo` — Fig. 5: Monte Carlo values of the cases;
