@@ -93,6 +93,36 @@ def test_the_safety_test_is_nearest_then_distance_below_theta(example, theta):
             assert within.id == -1 and within.distance == math.inf
 
 
+@numba.njit
+def _append_all(data, points, deletions):
+    for k in range(points.shape[0]):
+        cbm.append_case(data, points[k], np.zeros(2), 0.0, 0)
+    for slot in deletions:
+        if data.ids[slot] >= 0:
+            cbm.delete_slot(data, slot)
+
+
+@settings(max_examples=max(50, settings.default.max_examples // 2), deadline=None)
+@given(case_bases_and_queries())
+def test_a_batch_appended_without_index_upkeep_is_searched_exactly(example):
+    """Fig. 6 (d)'s path: additions with no rebuild (a buffer of any size, tombstones), then one
+    settle; the answers equal the brute force before and after it."""
+    dim, points, deletions, queries, leaf, min_buffer = example
+    start = len(points) // 3
+    base = build(dim, points[:start], [], leaf, min_buffer)
+    rest = np.array(points[start:], dtype=float).reshape(-1, dim)
+    base.reserve(len(rest))
+    _append_all(base.data, rest, np.array(deletions, dtype=np.int64))
+    for settle in (False, True):
+        if settle:
+            cbm.settle_index(base.data)
+            assert base.data.meta[cbm.M_BUF_N] <= min_buffer
+        for q in queries:
+            got = base.nearest(q)
+            want_id, want_d = reference_nearest(base.states, base.ids, q)
+            assert (got.id, got.distance) == (want_id, want_d)
+
+
 def test_the_empty_case_base_has_no_nearest_case():
     base = CaseBase()
     assert len(base) == 0
