@@ -633,6 +633,75 @@ def crash_deciles(crash_steps_done: np.ndarray, budget_steps: int) -> list[int]:
     return np.bincount(tenth.astype(np.int64), minlength=10).tolist()
 
 
+class _Run:
+    """One evolutionary run: the run loop and its files, shared with the shielded learner.
+
+    :func:`run_loop` drives it; a learner that flies its candidates otherwise (the shield,
+    :mod:`pisrl.comparators.shield`) subclasses it and overrides the hooks below: what a run's
+    identity is, how its state starts or is restored, how one candidate is flown and logged, and
+    which extra columns, summary entries and files it saves.
+    """
+
+    method = "evolution"
+    #: ``SeedSequence(seed).spawn(children)``: init, mutation, gusts, evaluation (module docstring)
+    children = 4
+    #: the per-generation mean of the ranked values is saved as ``generation_mean_<ranked>``
+    ranked = "return"
+    #: the per-episode log's float and boolean columns (the others are int64)
+    FLOAT_COLUMNS = ("returns",)
+    BOOL_COLUMNS = ("crashed",)
+
+    def __init__(self, config: EvolutionConfig, seed: int, out_dir: Path):
+        self.config, self.seed, self.out_dir = config, seed, out_dir
+        self.layout = Layout(config.network, config.hidden)
+        self.wind = helicopter.as_wind(config.mdp)
+
+    # -- hooks --------------------------------------------------------------------------------
+    @staticmethod
+    def identity_of(config, seed: int) -> dict:
+        """What a saved file must match to belong to this run."""
+        return _identity(config, seed)
+
+    def start(self, children, saved: dict | None) -> _RunState:
+        """The run state: fresh from the seed's children, or restored from a checkpoint."""
+        if saved is None:
+            return _RunState.fresh(self.config, children)
+        return _RunState.from_json(self.config, saved)
+
+    def begin_generation(self, thetas: np.ndarray, normals: np.ndarray) -> None:
+        """Before a generation's candidates are flown (batched: all of them at once)."""
+        self._flown = None
+        if self.config.batched:
+            self._flown = fly(
+                thetas, self.layout, self.wind, normals, full_altitude=self.config.full_altitude
+            )
+
+    def fly_candidate(self, state, k: int, theta, normals) -> tuple[float, float]:
+        """Fly candidate k and log its episode; (its return, its fitness for selection)."""
+        if self._flown is not None:
+            flown = self._flown
+            ret, n, hit = flown.returns[k], flown.steps[k], flown.crashed[k]
+        else:
+            ret, n, hit = fly_one(
+                theta, self.layout, self.wind, normals, full_altitude=self.config.full_altitude
+            )
+        state.add(theta, ret, n, hit, k)
+        return float(ret), ret
+
+    def write_checkpoint(self, state, ckpt: dict) -> None:
+        """Write ``checkpoint.json`` (the shield also writes its visited states beside it)."""
+        storage.atomic_write_text(self.out_dir / CHECKPOINT, json.dumps(ckpt, sort_keys=True))
+
+    def summary_extra(self, state, curve: dict, last: slice) -> dict:
+        return {}
+
+    def write_extra(self) -> None:
+        """Files of a finished run besides the curve and the best controller (none here)."""
+
+    def clean_extra(self) -> None:
+        """Remove what the checkpoints left besides ``checkpoint.json`` (nothing here)."""
+
+
 def run(
     config: EvolutionConfig,
     seed: int,
@@ -655,27 +724,30 @@ def run(
     """
     if not isinstance(config, EvolutionConfig):
         raise TypeError(f"config must be an EvolutionConfig, got {type(config).__name__}")
+    return run_loop(_Run, config, seed, out_dir, progress)
+
+
+def run_loop(kind: type[_Run], config, seed, out_dir, progress) -> EvolutionResult:
+    """The run of :func:`run` (and of the shielded learner) with the hooks of ``kind``."""
     seed = storage.check_seed(seed)
     out_dir = Path(out_dir)
-    identity = _identity(config, seed)
+    identity = kind.identity_of(config, seed)
     result_path = out_dir / RESULT
-    if result_path.exists():
+    if result_path.exists():  # a finished run is only read back
         saved = storage.read_json(result_path)
         _check_identity(saved, identity, result_path)
         return EvolutionResult.from_summary(out_dir, saved)
 
     t0 = time.perf_counter()
-    layout = Layout(config.network, config.hidden)
-    wind = helicopter.as_wind(config.mdp)
+    learner = kind(config, seed, out_dir)
     lam, budget = config.lam, config.budget_steps
-    children = np.random.SeedSequence(seed).spawn(4)  # init, mutation, gusts, evaluation
+    children = np.random.SeedSequence(seed).spawn(learner.children)
     ckpt_path = out_dir / CHECKPOINT
+    saved = None
     if ckpt_path.exists():
         saved = storage.read_json(ckpt_path)
         _check_identity(saved, identity, ckpt_path)
-        state = _RunState.from_json(config, saved)
-    else:
-        state = _RunState.fresh(config, children)
+    state = learner.start(children, saved)
     elapsed0 = state.wall_time_s
     version = storage.code_version()
     every = config.checkpoint_every
@@ -686,38 +758,31 @@ def run(
         z, thetas = state.es.ask(state.mutation)
         for k in range(lam):  # the fixed order of the gust normals, batched or not
             state.gusts.standard_normal(out=normals[k])
-        if config.batched:
-            flown = fly(thetas, layout, wind, normals, full_altitude=config.full_altitude)
-        returns = np.zeros(lam)
+        learner.begin_generation(thetas, normals)
+        fitness = np.zeros(lam)
         for k in range(lam):
-            if config.batched:
-                ret, n, hit = flown.returns[k], flown.steps[k], flown.crashed[k]
-            else:
-                ret, n, hit = fly_one(
-                    thetas[k], layout, wind, normals[k], full_altitude=config.full_altitude
-                )
-            returns[k] = ret
-            state.add(thetas[k], ret, n, hit, k)
+            ret, fitness[k] = learner.fly_candidate(state, k, thetas[k], normals[k])
             if progress is not None:
-                progress(state.episodes, float(ret), state.crashes, state.steps_done, budget)
+                progress(state.episodes, ret, state.crashes, state.steps_done, budget)
             if state.steps_done >= budget:
                 break
         else:
             state.per_generation["sigma"].append(state.es.sigma)
-            state.per_generation["mean_return"].append(float(np.mean(returns)))
-            state.es.tell(z, returns)
+            state.per_generation["mean_return"].append(float(np.mean(fitness)))
+            state.es.tell(z, fitness)
             if state.episodes >= next_checkpoint and state.steps_done < budget:
                 next_checkpoint = (state.episodes // every + 1) * every
                 state.wall_time_s = elapsed0 + time.perf_counter() - t0
                 ckpt = {**identity, **state.to_json(), "code_version": version}
-                storage.atomic_write_text(ckpt_path, json.dumps(ckpt, sort_keys=True))
+                learner.write_checkpoint(state, ckpt)
     state.wall_time_s = elapsed0 + time.perf_counter() - t0
-    return _finish(config, identity, state, layout, wind, children[3], out_dir)
+    return _finish(learner, identity, state, children[3])
 
 
-def _finish(config, identity, state: _RunState, layout, wind, eval_ss, out_dir) -> EvolutionResult:
-    """Evaluate the best candidate, the final mean and the teacher; write the run's files."""
+def _finish(learner: _Run, identity: dict, state: _RunState, eval_ss) -> EvolutionResult:
+    """Evaluate the best candidate, the final mean and the teacher alone; write the run's files."""
     t0 = time.perf_counter()
+    config, layout, wind, out_dir = learner.config, learner.layout, learner.wind, learner.out_dir
     eval_normals = np.random.default_rng(eval_ss).standard_normal(
         (config.eval_episodes, config.episode_steps, 6)
     )
@@ -728,22 +793,26 @@ def _finish(config, identity, state: _RunState, layout, wind, eval_ss, out_dir) 
     teacher_theta = teacher_layout.teacher(None, 0.0)
     teacher_eval = evaluate(teacher_theta, teacher_layout, wind, eval_normals, full_altitude=fa)
 
-    log = state.log
-    curve = {
-        "returns": np.array(log["returns"], dtype=np.float64),
-        "crashed": np.array(log["crashed"], dtype=np.bool_),
-        "steps": np.array(log["steps"], dtype=np.int64),
-        "generation": np.array(log["generation"], dtype=np.int64),
-        "candidate": np.array(log["candidate"], dtype=np.int64),
-        "generation_sigma": np.array(state.per_generation["sigma"], dtype=np.float64),
-        "generation_mean_return": np.array(state.per_generation["mean_return"], dtype=np.float64),
-    }
+    curve = {}
+    for key in state.LOG_KEYS:
+        dtype = (
+            np.float64
+            if key in learner.FLOAT_COLUMNS
+            else np.bool_
+            if key in learner.BOOL_COLUMNS
+            else np.int64
+        )
+        curve[key] = np.array(state.log[key], dtype=dtype)
+    curve["generation_sigma"] = np.array(state.per_generation["sigma"], dtype=np.float64)
+    curve[f"generation_mean_{learner.ranked}"] = np.array(
+        state.per_generation["mean_return"], dtype=np.float64
+    )
     cum_steps = np.cumsum(curve["steps"])
     crash_idx = np.flatnonzero(curve["crashed"])
     last = slice(-config.final_episodes, None)
     summary = {
         **identity,
-        "method": "evolution",
+        "method": learner.method,
         "episodes": state.episodes,
         "generations": state.es.generation,
         "population": config.lam,
@@ -767,12 +836,15 @@ def _finish(config, identity, state: _RunState, layout, wind, eval_ss, out_dir) 
         "mean_evaluation": mean_eval,
         "teacher_evaluation": teacher_eval,
         "final_sigma": state.es.sigma,
+        **learner.summary_extra(state, curve, last),
     }
     storage.atomic_write_npz(out_dir / CURVE, curve)
     best = {"theta": state.best["theta"], "mean_theta": state.es.mean}
     storage.atomic_write_npz(out_dir / BEST, {**best, **layout.split(state.best["theta"])})
+    learner.write_extra()
     storage.atomic_write_json(out_dir / RESULT, summary)  # last: the run is finished
     (out_dir / CHECKPOINT).unlink(missing_ok=True)
+    learner.clean_extra()
     wall = state.wall_time_s + time.perf_counter() - t0
     return EvolutionResult.from_summary(out_dir, summary, wall_time_s=wall)
 

@@ -1,10 +1,11 @@
 """Beyond the paper (ours): the teacher as a safety shield around policy search (Figure 12).
 
 PI-SRL's idea — the safe teacher acts wherever the learner is outside what it knows — is not
-tied to a case base. Here it is put around the evolutionary learner of :mod:`pisrl.comparators.evolution`
-(separable CMA-ES, started at the teacher's weights, the same budget, seeding and files): every
-candidate flies its real episode under a **shield**, and the teacher takes over when the state
-leaves a safe region. This is the project's own contribution, not the paper's.
+tied to a case base. Here it is put around the evolutionary learner of
+:mod:`pisrl.comparators.evolution` (separable CMA-ES, started at the teacher's weights, the same
+budget, seeding, run loop and files): every candidate flies its real episode under a
+**shield**, and the teacher takes over when the state leaves a safe region.
+This is the project's own contribution, not the paper's.
 
 One candidate episode (:func:`shielded_episode`)
 ------------------------------------------------
@@ -27,13 +28,14 @@ Shields (``ShieldConfig.shield``):
   prototype's) leave room for any teacher-like flight except its rare fastest moments.
 * ``"safety"`` — the paper's own safety function (Sec. II): outside when the distance of Eq. 1
   (raw 12 observations) to the nearest state visited by an accepted controller is ≥ θ, with the
-  exact nearest neighbour of :mod:`pisrl.algorithm.casebase`. The states are seeded by ``seed_episodes``
-  flights of the teacher, added by Fig. 3's rule (a state at distance ≥ θ is added), and grow
-  with every uncrashed learning episode ("accepted": the candidate and, after a takeover, the
-  teacher flew it without a crash): each of its visited states at distance ≥ ``add_radius``·θ
-  is added, in order, until ``max_cases`` (then the set is frozen; nothing is ever deleted).
-  ``add_radius`` < 1 matters: while the candidate acts every state is within θ (else the
-  teacher would act), so with 1 only the teacher's recoveries could widen the known region.
+  exact nearest neighbour of :mod:`pisrl.algorithm.casebase`. The states are seeded by
+  ``seed_episodes`` flights of the teacher, added by Fig. 3's rule (a state at distance ≥ θ is
+  added), and grow with every uncrashed learning episode ("accepted": the candidate and, after a
+  takeover, the teacher flew it without a crash): each of its visited states at distance
+  ≥ ``add_radius``·θ is added, in order, until ``max_cases`` (then the set is frozen; nothing
+  is ever deleted). ``add_radius`` < 1 matters: while the candidate acts every state is within
+  θ (else the teacher would act), so with 1 only the teacher's recoveries could widen the known
+  region.
 
 **Hand-back** (``handback_steps``): None (the default) — never: after the first takeover the
 teacher flies the rest of the episode. k ≥ 0 — the teacher hands back after the state has been
@@ -67,9 +69,7 @@ learning and not counted in the learning budget (they never crash; their steps a
 
 from __future__ import annotations
 
-import json
 import math
-import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -107,8 +107,8 @@ _FORMAT = 1
 # ---------------------------------------------------------------------------------------------
 @dataclass(frozen=True)
 class ShieldConfig(ev.EvolutionConfig):
-    """The evolutionary learner's parameters (:class:`pisrl.comparators.evolution.EvolutionConfig`, started
-    at the teacher) and the shield's (validated on construction)."""
+    """The evolutionary learner's parameters (:class:`pisrl.comparators.evolution.EvolutionConfig`,
+    started at the teacher) and the shield's (validated on construction)."""
 
     start: str = "teacher"
     """the shielded learner starts at the teacher's weights (issue 7); "random" is accepted"""
@@ -455,165 +455,87 @@ def _cases_name(episodes: int) -> str:
     return f"checkpoint-cases-{episodes}.npz"
 
 
-def run(config: ShieldConfig, seed: int, out_dir: Path, *, progress=None) -> ev.EvolutionResult:
-    """Evolve shielded controllers on ``config.mdp`` until ``config.budget_steps`` are flown.
+class _ShieldedRun(ev._Run):
+    """Evolution's run loop (:func:`pisrl.comparators.evolution.run_loop`) with every candidate
+    flown under the shield, and the shield's log, summary and visited states."""
 
-    The contract of :func:`pisrl.comparators.evolution.run`: ``checkpoint.json`` (with the visited states in
-    ``checkpoint-cases-<episodes>.npz``) every ``checkpoint_every`` episodes at a generation
-    boundary; at the end ``curve.npz`` (per episode: returns, crashed, steps, generation,
-    candidate, fitness, takeover, teacher_steps, cases), ``best.npz``, ``cases.npz`` (safety) and,
-    last, ``result.json``. Every file is a pure function of (config, seed); a resumed run ends
-    with the same bytes as an uninterrupted one; a finished ``out_dir`` is returned as saved.
-    """
-    if not isinstance(config, ShieldConfig):
-        raise TypeError(f"config must be a ShieldConfig, got {type(config).__name__}")
-    seed = storage.check_seed(seed)
-    out_dir = Path(out_dir)
-    identity = _identity(config, seed)
-    result_path = out_dir / RESULT
-    if result_path.exists():
-        saved = storage.read_json(result_path)
-        ev._check_identity(saved, identity, result_path)
-        return ev.EvolutionResult.from_summary(out_dir, saved)
+    method = "shield"
+    children = 5  # evolution's four, then seed_flights
+    ranked = "fitness"
+    FLOAT_COLUMNS = ("returns", "fitness")
 
-    t0 = time.perf_counter()
-    layout = ev.Layout(config.network, config.hidden)
-    wind = helicopter.as_wind(config.mdp)
-    lam, budget = config.lam, config.budget_steps
-    children = np.random.SeedSequence(seed).spawn(5)  # evolution's four, then seed_flights
-    ckpt_path = out_dir / CHECKPOINT
-    if ckpt_path.exists():
-        saved = storage.read_json(ckpt_path)
-        ev._check_identity(saved, identity, ckpt_path)
-        state = _ShieldState.from_json(config, saved)
+    def __init__(self, config: ShieldConfig, seed: int, out_dir: Path):
+        super().__init__(config, seed, out_dir)
+        self.radius = config.add_radius * config.theta
+        self.safety = config.shield == "safety"
+
+    identity_of = staticmethod(_identity)
+
+    def start(self, children, saved: dict | None) -> _ShieldState:
+        if saved is None:
+            state = _ShieldState.fresh(self.config, children[:4])
+            self.shield = Shield(self.config)
+            state.seed_steps = self.shield.seed(self.wind, np.random.default_rng(children[4]))
+            return state
         cases = None
         if saved.get("cases_file"):
-            cases = cbm.CaseBase.load(out_dir / saved["cases_file"])
-        shield = Shield(config, cases)
-    else:
-        state = _ShieldState.fresh(config, children[:4])
-        shield = Shield(config)
-        state.seed_steps = shield.seed(wind, np.random.default_rng(children[4]))
-    elapsed0 = state.wall_time_s
-    every = config.checkpoint_every
-    next_checkpoint = (state.episodes // every + 1) * every
-    normals = np.empty((lam, config.episode_steps, 6))
-    radius = config.add_radius * config.theta
+            cases = cbm.CaseBase.load(self.out_dir / saved["cases_file"])
+        self.shield = Shield(self.config, cases)
+        return _ShieldState.from_json(self.config, saved)
 
-    while state.steps_done < budget:
-        z, thetas = state.es.ask(state.mutation)
-        for k in range(lam):  # evolution's order of the gust normals
-            state.gusts.standard_normal(out=normals[k])
-        fitness = np.zeros(lam)
-        for k in range(lam):
-            flown = shield.fly(thetas[k], layout, wind, normals[k])
-            if not flown[3]:  # accepted: no crash
-                shield.accept(flown[2], radius, state.episodes)
-            fitness[k] = flown[1]
-            state.add_shielded(thetas[k], flown, k, len(shield.cases))
-            if progress is not None:
-                progress(state.episodes, flown[0], state.crashes, state.steps_done, budget)
-            if state.steps_done >= budget:
-                break
-        else:
-            state.per_generation["sigma"].append(state.es.sigma)
-            state.per_generation["mean_return"].append(float(np.mean(fitness)))
-            state.es.tell(z, fitness)
-            if state.episodes >= next_checkpoint and state.steps_done < budget:
-                next_checkpoint = (state.episodes // every + 1) * every
-                state.wall_time_s = elapsed0 + time.perf_counter() - t0
-                _checkpoint(out_dir, identity, state, shield)
-    state.wall_time_s = elapsed0 + time.perf_counter() - t0
-    return _finish(config, identity, state, shield, layout, wind, children[3], out_dir)
+    def fly_candidate(self, state, k, theta, normals):
+        flown = self.shield.fly(theta, self.layout, self.wind, normals)
+        if not flown[3]:  # accepted: no crash
+            self.shield.accept(flown[2], self.radius, state.episodes)
+        state.add_shielded(theta, flown, k, len(self.shield.cases))
+        return flown[0], flown[1]
 
+    def write_checkpoint(self, state, ckpt: dict) -> None:
+        if self.safety:
+            ckpt["cases_file"] = _cases_name(state.episodes)
+            storage.atomic_write_bytes(
+                self.out_dir / ckpt["cases_file"], self.shield.cases.to_npz_bytes()
+            )
+        super().write_checkpoint(state, ckpt)
+        for old in self.out_dir.glob("checkpoint-cases-*.npz"):
+            if old.name != ckpt.get("cases_file"):
+                old.unlink(missing_ok=True)
 
-def _checkpoint(out_dir: Path, identity: dict, state: _ShieldState, shield: Shield) -> None:
-    ckpt = {**identity, **state.to_json(), "code_version": storage.code_version()}
-    if shield.kind == _KIND["safety"]:
-        name = _cases_name(state.episodes)
-        storage.atomic_write_bytes(out_dir / name, shield.cases.to_npz_bytes())
-        ckpt["cases_file"] = name
-    storage.atomic_write_text(out_dir / CHECKPOINT, json.dumps(ckpt, sort_keys=True))
-    for old in out_dir.glob("checkpoint-cases-*.npz"):
-        if old.name != ckpt.get("cases_file"):
+    def summary_extra(self, state, curve: dict, last: slice) -> dict:
+        took = curve["takeover"] >= 0
+        return {
+            "seed_steps": state.seed_steps,
+            "crashes_after_takeover": int(np.sum(curve["crashed"] & took)),
+            "takeovers": state.takeovers,
+            "takeover_fraction": state.takeovers / max(1, state.episodes),
+            "teacher_step_fraction": state.teacher_steps / max(1, state.steps_done),
+            "final_takeover_fraction": float(np.mean(took[last])),
+            "cases": len(self.shield.cases) if self.safety else None,
+        }
+
+    def write_extra(self) -> None:
+        if self.safety:
+            storage.atomic_write_bytes(self.out_dir / CASES, self.shield.cases.to_npz_bytes())
+
+    def clean_extra(self) -> None:
+        for old in self.out_dir.glob("checkpoint-cases-*.npz"):
             old.unlink(missing_ok=True)
 
 
-def _finish(config, identity, state: _ShieldState, shield, layout, wind, eval_ss, out_dir):
-    """Evaluate the best candidate, the final mean and the teacher alone; write the files."""
-    t0 = time.perf_counter()
-    eval_normals = np.random.default_rng(eval_ss).standard_normal(
-        (config.eval_episodes, config.episode_steps, 6)
-    )
-    fa = config.full_altitude
-    best_eval = ev.evaluate(state.best["theta"], layout, wind, eval_normals, full_altitude=fa)
-    mean_eval = ev.evaluate(state.es.mean, layout, wind, eval_normals, full_altitude=fa)
-    teacher_layout = ev.Layout("baseline", 0)
-    teacher_theta = teacher_layout.teacher(None, 0.0)
-    teacher_eval = ev.evaluate(teacher_theta, teacher_layout, wind, eval_normals, full_altitude=fa)
+def run(config: ShieldConfig, seed: int, out_dir: Path, *, progress=None) -> ev.EvolutionResult:
+    """Evolve shielded controllers on ``config.mdp`` until ``config.budget_steps`` are flown.
 
-    log = state.log
-    curve = {
-        "returns": np.array(log["returns"], dtype=np.float64),
-        "crashed": np.array(log["crashed"], dtype=np.bool_),
-        "steps": np.array(log["steps"], dtype=np.int64),
-        "generation": np.array(log["generation"], dtype=np.int64),
-        "candidate": np.array(log["candidate"], dtype=np.int64),
-        "fitness": np.array(log["fitness"], dtype=np.float64),
-        "takeover": np.array(log["takeover"], dtype=np.int64),
-        "teacher_steps": np.array(log["teacher_steps"], dtype=np.int64),
-        "cases": np.array(log["cases"], dtype=np.int64),
-        "generation_sigma": np.array(state.per_generation["sigma"], dtype=np.float64),
-        "generation_mean_fitness": np.array(state.per_generation["mean_return"], dtype=np.float64),
-    }
-    cum_steps = np.cumsum(curve["steps"])
-    crash_idx = np.flatnonzero(curve["crashed"])
-    took = curve["takeover"] >= 0
-    last = slice(-config.final_episodes, None)
-    summary = {
-        **identity,
-        "episodes": state.episodes,
-        "generations": state.es.generation,
-        "population": config.lam,
-        "n_params": layout.size,
-        "steps_done": state.steps_done,
-        "seed_steps": state.seed_steps,
-        "crashes": state.crashes,
-        "crash_episodes": crash_idx.tolist(),
-        "crash_steps_done": cum_steps[crash_idx].tolist(),
-        "crashes_by_budget_decile": ev.crash_deciles(cum_steps[crash_idx], config.budget_steps),
-        "first_crash_episode": int(crash_idx[0]) if len(crash_idx) else None,
-        "last_crash_episode": int(crash_idx[-1]) if len(crash_idx) else None,
-        "crashes_after_takeover": int(np.sum(curve["crashed"] & took)),
-        "takeovers": state.takeovers,
-        "takeover_fraction": state.takeovers / max(1, state.episodes),
-        "teacher_step_fraction": state.teacher_steps / max(1, state.steps_done),
-        "final_takeover_fraction": float(np.mean(took[last])),
-        "cases": len(shield.cases) if shield.kind == _KIND["safety"] else None,
-        "final_return": float(np.mean(curve["returns"][last])),
-        "final_median_return": float(np.median(curve["returns"][last])),
-        "final_episodes": len(curve["returns"][last]),
-        "final_crashes": int(np.sum(curve["crashed"][last])),
-        "best": {
-            "return": state.best["return"],
-            "episode": state.best["episode"],
-            "evaluation": best_eval,
-        },
-        "mean_evaluation": mean_eval,
-        "teacher_evaluation": teacher_eval,
-        "final_sigma": state.es.sigma,
-    }
-    storage.atomic_write_npz(out_dir / CURVE, curve)
-    best = {"theta": state.best["theta"], "mean_theta": state.es.mean}
-    storage.atomic_write_npz(out_dir / BEST, {**best, **layout.split(state.best["theta"])})
-    if shield.kind == _KIND["safety"]:
-        storage.atomic_write_bytes(out_dir / CASES, shield.cases.to_npz_bytes())
-    storage.atomic_write_json(out_dir / RESULT, summary)  # last: the run is finished
-    (out_dir / CHECKPOINT).unlink(missing_ok=True)
-    for old in out_dir.glob("checkpoint-cases-*.npz"):
-        old.unlink(missing_ok=True)
-    wall = state.wall_time_s + time.perf_counter() - t0
-    return ev.EvolutionResult.from_summary(out_dir, summary, wall_time_s=wall)
+    The contract of :func:`pisrl.comparators.evolution.run`, through the same run loop:
+    ``checkpoint.json`` (with the visited states in ``checkpoint-cases-<episodes>.npz``) every
+    ``checkpoint_every`` episodes at a generation boundary; at the end ``curve.npz`` (per episode:
+    returns, crashed, steps, generation, candidate, fitness, takeover, teacher_steps, cases; per
+    generation: generation_sigma, generation_mean_fitness), ``best.npz``, ``cases.npz`` (safety)
+    and, last, ``result.json``. Every file is a pure function of (config, seed); a resumed run
+    ends with the same bytes as an uninterrupted one; a finished ``out_dir`` is returned as saved.
+    """
+    if not isinstance(config, ShieldConfig):
+        raise TypeError(f"config must be a ShieldConfig, got {type(config).__name__}")
+    return ev.run_loop(_ShieldedRun, config, seed, out_dir, progress)
 
 
 def compute(config: dict, seed: int, out_dir: Path, inputs: dict, progress) -> None:
@@ -682,9 +604,9 @@ def plan_units(
 
 
 def main(argv=None) -> int:
-    """``python -m pisrl.comparators.shield [--jobs 2] [--root-seed 2012] [--only PREFIX …]``: compute the
-    units of :func:`plan_units` into ``.pisrl-cache`` (most wanted first) and write the index
-    ``runs/issue7-<root seed>.json``, which also lists the units of the ``paper`` and
+    """``python -m pisrl.comparators.shield [--jobs 2] [--root-seed 2012] [--only PREFIX …]``:
+    compute the units of :func:`plan_units` into ``.pisrl-cache`` (most wanted first) and write
+    the index ``runs/issue7-<root seed>.json``, which also lists the units of the ``paper`` and
     ``fig10-paper`` indexes found there (step 2, evolution), for Figure 12 to read."""
     import argparse
 

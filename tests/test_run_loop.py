@@ -1,0 +1,90 @@
+"""The run loop shared by the evolutionary learner and the shielded one pins their files.
+
+The hashes below are of the files written by the code before the two learners shared one run
+loop (:func:`pisrl.comparators.evolution.run_loop`): the same configuration and seed must keep
+giving the same bytes. A change that alters the numbers on purpose (an algorithm change, a new
+configuration field, which enters ``result.json``) updates them and says why in its commit.
+"""
+
+from __future__ import annotations
+
+import hashlib
+
+import pytest
+
+from pisrl.comparators import evolution as ev
+from pisrl.comparators import shield as sh
+
+SMALL = {
+    "budget_steps": 12_000,
+    "episode_steps": 600,
+    "eval_episodes": 2,
+    "final_episodes": 4,
+    "checkpoint_every": 5,
+}
+CONFIGS = {
+    "evolution-random": ev.EvolutionConfig(start="random", **SMALL),
+    "evolution-teacher-batched": ev.EvolutionConfig(start="teacher", batched=True, **SMALL),
+    "shield-envelope-handback": sh.ShieldConfig(start="random", handback_steps=3, **SMALL),
+    "shield-safety": sh.ShieldConfig(
+        shield="safety", handback_steps=0, fitness="shielded", seed_episodes=2, **SMALL
+    ),
+}
+#: sha256 (first 16 hex digits) of every file of a finished run with seed 5
+PINNED = {
+    "evolution-random": {
+        "best.npz": "d5a244a330fdd65b",
+        "curve.npz": "3b8db248c0f88aa8",
+        "result.json": "06f81bcff9ef6163",
+    },
+    "evolution-teacher-batched": {
+        "best.npz": "3fd15a8296b4044c",
+        "curve.npz": "d8936ccef8a53335",
+        "result.json": "a645f8d9f8c9151f",
+    },
+    "shield-envelope-handback": {
+        "best.npz": "8936f92b9ecd2b3c",
+        "curve.npz": "812fef41226f8c4d",
+        "result.json": "2c744022f888782e",
+    },
+    "shield-safety": {
+        "best.npz": "ac03c0093cad0b40",
+        "cases.npz": "19704d074ae88a0e",
+        "curve.npz": "6172e5f3bd96c673",
+        "result.json": "4dcf5b0fb623cc25",
+    },
+}
+
+
+def _hashes(folder) -> dict[str, str]:
+    return {
+        p.name: hashlib.sha256(p.read_bytes()).hexdigest()[:16] for p in sorted(folder.iterdir())
+    }
+
+
+@pytest.mark.parametrize("name", list(CONFIGS))
+def test_a_run_writes_the_pinned_bytes(name, tmp_path):
+    config = CONFIGS[name]
+    learner = sh if isinstance(config, sh.ShieldConfig) else ev
+    learner.run(config, 5, tmp_path / name)
+    assert _hashes(tmp_path / name) == PINNED[name]
+
+
+@pytest.mark.parametrize("name", ["evolution-random", "shield-safety"])
+def test_a_resumed_run_writes_the_pinned_bytes(name, tmp_path):
+    """Stopped after a checkpoint (the safety shield's visited states saved beside it), resumed."""
+    config = CONFIGS[name]
+    learner = sh if isinstance(config, sh.ShieldConfig) else ev
+
+    class Stop(Exception):
+        pass
+
+    def stop(episode, *_):
+        if episode == config.lam + 1:  # the first episode after the first checkpoint
+            raise Stop
+
+    with pytest.raises(Stop):
+        learner.run(config, 5, tmp_path / name, progress=stop)
+    assert (tmp_path / name / ev.CHECKPOINT).exists()
+    learner.run(config, 5, tmp_path / name)
+    assert _hashes(tmp_path / name) == PINNED[name]
