@@ -37,3 +37,19 @@ def golden_normals() -> dict[str, np.ndarray]:
     """The same episode with gust noise (``golden-mdp1-normals.npz``), as arrays."""
     with np.load(DATA / "golden-mdp1-normals.npz", allow_pickle=False) as z:
         return {k: z[k] for k in z.files}
+
+
+@pytest.fixture
+def dask_scheduler():
+    """The address of a one-worker, one-thread Dask cluster on the loopback (skipped without
+    ``dask[distributed]``)."""
+    distributed = pytest.importorskip("distributed", reason="dask[distributed] is not installed")
+    with distributed.LocalCluster(
+        n_workers=1,
+        threads_per_worker=1,
+        processes=False,
+        protocol="tcp",
+        host="127.0.0.1",
+        dashboard_address=None,
+    ) as cluster:
+        yield cluster.scheduler_address

@@ -229,7 +229,7 @@ def _peak_east_wind(wind: mdps.Wind) -> float:
 @given(seed=seeds, year=st.sampled_from([2008, 2009]))
 def test_the_baseline_survives_sampled_mdps_without_a_gale_from_the_east(seed, year):
     """The competition's sampler can draw a slow east wind of up to 10 m/s, which crashes the
-    baseline (replication/baseline_mdps.py reports how often); below 8 m/s it never crashed."""
+    baseline (replication/beyond/beyond_mdps.py reports how often); below 8 m/s it never crashed."""
     rng = np.random.default_rng(seed)
     wind = mdps.sample_mdp(rng, year)
     if _peak_east_wind(wind) < 8.0:

@@ -196,12 +196,15 @@ def test_the_teacher_policy_is_the_simulators_baseline():
     assert np.all(ev.teacher_fraction == 1.0) and not ev.crashed.any()
 
 
+def _two_episode_case_base(theta: float, seed: int):
+    """The case base of two short imitation episodes (μ = 10 000, φ = 10) from ``seed``."""
+    config = ImitationConfig(theta=theta, mu=10_000, phi=10, max_episodes=2, steps=STEPS)
+    return imitate(config, np.random.default_rng(seed)).case_base
+
+
 def test_every_evaluation_reports_the_teacher_fraction():
     theta = 0.3
-    cb = imitate(
-        ImitationConfig(theta=theta, mu=10_000, phi=10, max_episodes=2, steps=STEPS),
-        np.random.default_rng(8),
-    ).case_base
+    cb = _two_episode_case_base(theta, 8)
     normals = imitation.episode_normals(9, 2, steps=STEPS)
     fallback = evaluate(cb, theta, "case_base", normals, steps=STEPS)
     pure = evaluate(cb, theta, "pure", normals, steps=STEPS)
@@ -211,20 +214,12 @@ def test_every_evaluation_reports_the_teacher_fraction():
         assert fallback.returns[e] == tr.total_reward
     assert np.all(pure.teacher_fraction == 0.0)
     assert np.all((fallback.teacher_fraction > 0) & (fallback.teacher_fraction < 1))
-    assert len(cb) == len(
-        imitate(
-            ImitationConfig(theta=theta, mu=10_000, phi=10, max_episodes=2, steps=STEPS),
-            np.random.default_rng(8),
-        ).case_base
-    )  # evaluating never changed the case base
+    assert len(cb) == len(_two_episode_case_base(theta, 8))  # evaluating never changed it
 
 
 def test_case_rewards_are_the_rewards_of_the_steps_each_case_acted_on():
     theta = 0.3
-    cb = imitate(
-        ImitationConfig(theta=theta, mu=10_000, phi=10, max_episodes=2, steps=STEPS),
-        np.random.default_rng(10),
-    ).case_base
+    cb = _two_episode_case_base(theta, 10)
     normals = imitation.episode_normals(1, 2, steps=STEPS)
     rewards, ev = imitation.case_rewards(cb, theta, normals, steps=STEPS)
     steps_by_cases = np.round((1 - ev.teacher_fraction) * ev.steps).sum()

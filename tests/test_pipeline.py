@@ -239,24 +239,15 @@ def test_one_and_two_worker_processes_give_the_same_bytes(tmp_path):
     assert len(folder_bytes(a)) == 3 * 3
 
 
-def test_the_dask_executor_gives_the_same_bytes(tmp_path):
-    distributed = pytest.importorskip("distributed", reason="dask[distributed] is not installed")
+def test_the_dask_executor_gives_the_same_bytes(tmp_path, dask_scheduler):
     a = Plan(tiny_units(), tmp_path / "local")
     b = Plan(tiny_units(), tmp_path / "dask")
     execute(a, None, LocalExecutor(1))
-    with distributed.LocalCluster(
-        n_workers=1,
-        threads_per_worker=1,
-        processes=False,
-        protocol="tcp",
-        host="127.0.0.1",
-        dashboard_address=None,
-    ) as cluster:
-        ex = pipeline.DaskExecutor(cluster.scheduler_address)
-        try:
-            report = execute(b, None, ex)
-        finally:
-            ex.close()
+    ex = pipeline.DaskExecutor(dask_scheduler)
+    try:
+        report = execute(b, None, ex)
+    finally:
+        ex.close()
     assert report.ok
     assert folder_bytes(a) == folder_bytes(b)
 

@@ -1,5 +1,5 @@
-"""`python -m pisrl.experiments.replicate` as a user runs it: one-line errors, resumable, and the same
-bytes whatever the executor."""
+"""`python -m pisrl.experiments.replicate` as a user runs it: one-line errors, resumable, and the
+same bytes whatever the executor."""
 
 import hashlib
 import os
@@ -148,24 +148,13 @@ def test_a_killed_run_continues_where_it_stopped_and_ends_with_the_same_bytes(co
     assert tree_digest(cache) == tree_digest(computed)
 
 
-def test_one_two_workers_and_dask_give_identical_result_files(computed, tmp_path):
-    distributed = pytest.importorskip("distributed", reason="dask[distributed] is not installed")
+def test_one_two_workers_and_dask_give_identical_result_files(computed, tmp_path, dask_scheduler):
     two = tmp_path / "two"
     r = replicate(*SMALL, "--only-compute", "--jobs", "2", "--cache", str(two))
     assert r.returncode == 0, r.stderr
     assert tree_digest(two) == tree_digest(computed)
     dask = tmp_path / "dask"
-    with distributed.LocalCluster(
-        n_workers=1,
-        threads_per_worker=1,
-        processes=False,
-        protocol="tcp",
-        host="127.0.0.1",
-        dashboard_address=None,
-    ) as cluster:
-        r = replicate(
-            *SMALL, "--only-compute", "--scheduler", cluster.scheduler_address, "--cache", str(dask)
-        )
+    r = replicate(*SMALL, "--only-compute", "--scheduler", dask_scheduler, "--cache", str(dask))
     assert r.returncode == 0, r.stderr
     assert "Dask scheduler" in r.stdout
     assert tree_digest(dask) == tree_digest(computed)
@@ -197,3 +186,27 @@ def test_the_smoke_profile_runs_end_to_end(tmp_path):
     )
     assert r.returncode == 0, r.stderr
     assert (out / "REPLICATION.md").is_file() and (out / "replication.csv").is_file()
+
+
+def test_every_script_under_replication_is_in_the_plan_once_and_exists():
+    """No orphan script: each one is a figure's (or a procedure's), and each figure's exists."""
+    from pisrl.experiments.replicate import FIGURES, draw_scripts
+
+    on_disk = sorted(p.relative_to(ROOT / "replication") for p in ROOT.glob("replication/**/*.py"))
+    planned = [Path(s) for f in FIGURES.values() for s in f.scripts]
+    assert sorted(planned) == on_disk
+    assert all(len(found) == 1 for found in draw_scripts(ROOT, list(FIGURES)).values())
+    assert {p.parts[0] for p in on_disk} == {"paper", "procedures", "beyond"}
+
+
+def test_the_drawn_files_share_the_figures_name(tmp_path):
+    """Every output is `<name>.<suffix>` of one figure and every figure ends with its manifest."""
+    pytest.importorskip("matplotlib", reason="the figures extra (matplotlib) is not installed")
+    out = tmp_path / "figures"
+    r = replicate(*SMALL, "--cache", str(tmp_path / "cache"), "--out", str(out))
+    assert r.returncode == 0, r.stderr
+    from pisrl.experiments import storage
+
+    manifest = storage.read_json(out / "beyond_mdps.manifest.json")
+    assert manifest["files"] == ["beyond_mdps.png", "beyond_mdps.csv", "beyond_mdps.npz"]
+    assert all((out / f).is_file() for f in manifest["files"])

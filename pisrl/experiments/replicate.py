@@ -2,20 +2,22 @@
 
 Usage::
 
-    python -m pisrl.experiments.replicate                      # the paper profile → paper_figures/
-    python -m pisrl.experiments.replicate --profile smoke      # tiny budgets, → .pisrl-cache/figures-smoke/
-    python -m pisrl.experiments.replicate --figures 7,10       # only what Figures 7 and 10 need
-    python -m pisrl.experiments.replicate --only-draw          # redraw from saved results (seconds)
-    python -m pisrl.experiments.replicate --jobs 2             # worker processes (default: one per CPU)
-    python -m pisrl.experiments.replicate --scheduler tcp://127.0.0.1:8786   # an existing Dask scheduler
-    python -m pisrl.experiments.replicate --list               # the plan: units, keys, done or not
+    python -m pisrl.experiments.replicate                  # the paper profile → paper_figures/
+    python -m pisrl.experiments.replicate --profile smoke  # tiny budgets, → <cache>/figures-smoke
+    python -m pisrl.experiments.replicate --figures 7,10   # only what Figures 7 and 10 need
+    python -m pisrl.experiments.replicate --only-draw      # redraw from saved results
+    python -m pisrl.experiments.replicate --jobs 2         # worker processes (default: one per CPU)
+    python -m pisrl.experiments.replicate --scheduler tcp://127.0.0.1:8786  # a Dask scheduler
+    python -m pisrl.experiments.replicate --list           # the plan: units, keys, done or not
 
-Two steps. **Compute**: the plan's units (:mod:`pisrl.experiments.pipeline`) that are missing or out of date
-are run and saved in the cache (``.pisrl-cache/`` or ``--cache``). **Draw**: every selected
-``replication/*.py`` script runs as plain Python in a subprocess with ``PISRL_RESULTS`` (the
-plan's index) and ``PISRL_OUT`` (the output folder) in its environment, reads the saved results
-and writes its PNG, data and manifest; then :mod:`pisrl.experiments.report` writes ``REPLICATION.md`` and
-``replication.csv``. Run from the repository root (the scripts are found in ``./replication``).
+Two steps. **Compute**: the plan's units (:mod:`pisrl.experiments.pipeline`) that are missing or
+out of date are run and saved in the cache (``.pisrl-cache/`` or ``--cache``). **Draw**: the
+draw script of every selected figure (:data:`FIGURES`, under ``replication/``) runs as plain
+Python in a subprocess with ``PISRL_RESULTS`` (the plan's index) and ``PISRL_OUT`` (the output
+folder) in its environment, reads the saved results and writes its PNG, data and manifest
+(:mod:`pisrl.experiments.figures`); then :mod:`pisrl.experiments.report` writes
+``REPLICATION.md`` and ``replication.csv``. Run from the repository root (the scripts are found
+in ``./replication``).
 
 The plan of a profile is built from the modules that exist: a learner that is not in the package
 yet simply has no units, and the table says so.
@@ -307,50 +309,81 @@ class Figure:
     needs: Callable[[str], bool]
     """which unit names the figure reads"""
     scripts: tuple[str, ...]
-    """glob patterns under replication/"""
+    """its draw scripts, paths under replication/"""
 
 
 def _kind(*prefixes: str) -> Callable[[str], bool]:
     return lambda name: any(name.startswith(p) for p in prefixes)
 
 
+def _none(name: str) -> bool:
+    return False
+
+
+#: Every figure, table and parameter procedure, and the script under replication/ that draws it:
+#: ``paper/`` the paper's Figs. 7–11, ``procedures/`` how the parameters were chosen (they
+#: measure, from no unit), ``beyond/`` beyond the paper. Each writes ``<name>.png`` (not a
+#: table), ``<name>.csv``/``.npz`` and ``<name>.manifest.json`` (:mod:`pisrl.experiments.figures`).
 FIGURES = {
     "7": Figure(
         "7",
         "total reward per episode: the baseline vs the case base of step 1",
         _kind("baseline/2009-1", "step1/"),
-        ("fig07_*.py",),
+        ("paper/fig07_imitation.py",),
     ),
     "8": Figure(
-        "8", "immediate reward over the case base's states", _kind("step1/"), ("fig08_*.py",)
+        "8",
+        "immediate reward over the case base's states",
+        _kind("step1/"),
+        ("paper/fig08_reward.py",),
     ),
-    "9": Figure("9", "action histograms of the step-1 case base", _kind("step1/"), ("fig09_*.py",)),
+    "9": Figure(
+        "9",
+        "action histograms of the step-1 case base",
+        _kind("step1/"),
+        ("paper/fig09_actions.py",),
+    ),
     "10": Figure(
         "10",
         "learning curves of PI-SRL and the evolutionary method, crashes marked",
         _kind("step2/", "evolution/", "step1/"),
-        ("fig10_*.py",),
+        ("paper/fig10_learning.py",),
     ),
     "11": Figure(
-        "11", "action histograms after step 2", _kind("step1/", "step2/"), ("fig11_*.py",)
+        "11",
+        "action histograms after step 2",
+        _kind("step1/", "step2/"),
+        ("paper/fig11_actions.py",),
+    ),
+    "theta": Figure(
+        "theta",
+        "the procedure that chose step 1's θ (a sweep over candidate thresholds)",
+        _none,
+        ("procedures/step1_theta.py",),
+    ),
+    "parameters": Figure(
+        "parameters",
+        "the procedure that chose step 2's σ, Θ, γ, α, μ and φ",
+        _none,
+        ("procedures/step2_parameters.py",),
     ),
     "mdps": Figure(
         "mdps",
         "beyond the paper: the baseline on the 20 training MDPs",
         _kind("baseline/"),
-        ("beyond_mdps.py",),
+        ("beyond/beyond_mdps.py",),
     ),
     "12": Figure(
         "12",
         "beyond the paper: crashes during learning vs final return, for every learner",
         _kind("shield/", "evolution/", "step2/", "step1/", "baseline/2009-1"),
-        ("fig12_*.py",),
+        ("beyond/fig12_safety.py",),
     ),
     "all_mdps": Figure(
         "all_mdps",
         "beyond the paper: Figure 12's comparison of the evolution learners on every 2009 MDP",
         _kind("shield/", "evolution/"),
-        ("all_mdps.py",),
+        ("beyond/all_mdps.py",),
     ),
 }
 
@@ -383,8 +416,11 @@ def draw_scripts(root: Path, figure_ids: Sequence[str]) -> dict[str, list[Path]]
 # ---------------------------------------------------------------------------------------------
 # Drawing
 # ---------------------------------------------------------------------------------------------
-def run_script(script: Path, index: Path, out: Path, profile: str, log_dir: Path) -> str | None:
-    """Run one draw script; ``None`` on success, else a one-line reason (full log in log_dir)."""
+def run_script(
+    script: Path, index: Path, out: Path, profile: str, log_dir: Path, root: Path
+) -> str | None:
+    """Run one draw script from ``root`` (the repository); ``None`` on success, else a one-line
+    reason (full log in log_dir)."""
     env = dict(os.environ)
     env.update(
         {
@@ -398,7 +434,7 @@ def run_script(script: Path, index: Path, out: Path, profile: str, log_dir: Path
     )
     proc = subprocess.run(
         [sys.executable, str(script)],
-        cwd=script.parent.parent,
+        cwd=root,
         env=env,
         capture_output=True,
         text=True,
@@ -422,24 +458,23 @@ class _Parser(argparse.ArgumentParser):
         raise PipelineError(message)
 
 
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a positive integer, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be a positive integer, got {value}")
-    return value
+def _int_from(lowest: int, what: str) -> Callable[[str], int]:
+    """An argparse type: an integer ≥ ``lowest`` (``what`` names it in the error)."""
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"must be {what}, got {text!r}") from None
+        if value < lowest:
+            raise argparse.ArgumentTypeError(f"must be {what}, got {value}")
+        return value
+
+    return parse
 
 
-def _seed(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a non-negative integer, got {text!r}") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"must be a non-negative integer, got {value}")
-    return value
+_positive_int = _int_from(1, "a positive integer")
+_seed = _int_from(0, "a non-negative integer")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -669,7 +704,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     with ThreadPoolExecutor(max_workers=max(1, min(len(jobs), opts.jobs))) as pool:
         outcomes = list(
             pool.map(
-                lambda s: (s, run_script(s, index_path, opts.out, opts.profile.name, log_dir)),
+                lambda s: (
+                    s,
+                    run_script(s, index_path, opts.out, opts.profile.name, log_dir, opts.root),
+                ),
                 jobs,
             )
         )

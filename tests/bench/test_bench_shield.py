@@ -8,7 +8,6 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from pisrl.comparators import evolution as ev
 from pisrl.comparators import shield as sh
 from pisrl.sim import helicopter
 
@@ -17,20 +16,10 @@ pytestmark = pytest.mark.bench
 WIND = helicopter.as_wind("2009-1")
 
 
-def _generation(config: sh.ShieldConfig):
-    """One generation's candidates around the teacher (λ, σ₀ of the config) and their gusts."""
-    layout = ev.Layout(config.network, config.hidden)
-    rng = np.random.default_rng(0)
-    es = ev.SepCMA(ev.initial_mean(config, rng), config.initial_sigma, config.lam)
-    _, thetas = es.ask(rng)
-    normals = rng.standard_normal((config.lam, config.episode_steps, 6))
-    return layout, thetas, normals
-
-
 @pytest.mark.parametrize("variant", ["envelope", "safety", "unshielded"])
-def test_candidate_episodes_per_second(benchmark, variant):
+def test_candidate_episodes_per_second(benchmark, candidate_generation, episode_rate, variant):
     config = sh.VARIANTS["envelope" if variant == "unshielded" else variant]
-    layout, thetas, normals = _generation(config)
+    layout, thetas, normals = candidate_generation(config)
     shield = sh.Shield(config)
     shield.seed(WIND, np.random.default_rng(1))
     kind = 0 if variant == "unshielded" else None
@@ -40,22 +29,11 @@ def test_candidate_episodes_per_second(benchmark, variant):
         pairs = zip(thetas, normals, strict=True)
         return sum(shield.fly(t, layout, WIND, n, kind=kind)[2] for t, n in pairs)
 
-    steps = benchmark(generation)
-    if benchmark.stats is not None:
-        mean = benchmark.stats.stats.mean
-        benchmark.extra_info["episodes_per_s"] = len(thetas) / mean
-        benchmark.extra_info["steps_per_s"] = float(steps) / mean
-        benchmark.extra_info["visited_states"] = len(shield.cases)
+    episode_rate(generation, len(thetas))
+    benchmark.extra_info["visited_states"] = len(shield.cases)
 
 
 @pytest.mark.parametrize("variant", ["envelope", "safety"])
-def test_a_whole_default_run(benchmark, variant, tmp_path_factory):
+def test_a_whole_default_run(whole_run, variant):
     """The wall time of one default run of Figure 12 (6 000 000 steps, 100 evaluation episodes)."""
-    config = sh.VARIANTS[variant]
-    result = benchmark.pedantic(
-        lambda: sh.run(config, 0, tmp_path_factory.mktemp(variant)), rounds=1, iterations=1
-    )
-    assert result.steps_done >= config.budget_steps
-    benchmark.extra_info.update(
-        episodes=result.episodes, crashes=result.crashes, wall_time_s=result.wall_time_s
-    )
+    whole_run(sh.run, sh.VARIANTS[variant], variant)

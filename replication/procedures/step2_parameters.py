@@ -3,10 +3,13 @@
 #
 # The paper gives none of σ, Θ, γ, α, μ, φ. Each is chosen here from a measurement of the
 # step-1 case base and of the simulator, never from the paper's figures; the script prints its
-# evidence and writes it to `paper_figures/step2_parameters.json`.
+# evidence and writes it to `step2_parameters.json` (the chosen values and the measurements
+# behind them) and `step2_parameters.manifest.json` in the output folder (`$PISRL_OUT`, by hand
+# `paper_figures/`). A saved result of the same configuration and seed is not recomputed.
 #
-# * **θ** — step 1's (`pisrl.algorithm.fig3_imitation.THETA`): step 2 explores inside the region step 1 made
-#   known; the step-1 case base is `pisrl.algorithm.fig3_imitation.Step1Config()`'s.
+# * **θ** — step 1's (`pisrl.algorithm.fig3_imitation.THETA`): step 2 explores inside the
+#   region step 1 made known; the step-1 case base is
+#   `pisrl.algorithm.fig3_imitation.Step1Config()`'s.
 # * **M** (`mc_episodes`) = 10 — Fig. 5's values get a standard error of sd/√10; 1 % of the
 #   budget.
 # * **σ** (D8) = κ·sd_i, sd_i the spread of action dimension i in the step-1 case base (Fig. 9):
@@ -24,13 +27,16 @@
 #   visit rate of the visited cases: 90 % of the cases in use survive φ unvisited episodes with
 #   95 % probability.
 #
-# Run: `python replication/step2_parameters.py [--seed S] [--out paper_figures]`.
+# Run: `python -m pisrl.experiments.replicate --figures parameters` (the smoke profile measures
+# at toy size), or by hand `python replication/procedures/step2_parameters.py [--seed S]
+# [--out paper_figures]`.
 
 # %%
 from __future__ import annotations
 
 import argparse
 import math
+import os
 import sys
 import time
 from pathlib import Path
@@ -40,21 +46,51 @@ import numpy as np
 from pisrl.algorithm import fig3_imitation as imitation
 from pisrl.algorithm import fig5_montecarlo as montecarlo
 from pisrl.algorithm import fig6_improvement as improvement
-from pisrl.experiments import storage
+from pisrl.experiments import figures, pipeline, storage
 from pisrl.sim.helicopter import EPISODE_STEPS
 
-#: Step 1's θ: `pisrl.algorithm.fig3_imitation.THETA` (issue 3's rule, `replication/step1_theta.py`).
+NAME = "step2_parameters"
+PROFILE = os.environ.get(pipeline.ENV_PROFILE, "paper")
+SMOKE = PROFILE == "smoke"  # toy sizes: the procedure runs, its numbers mean nothing
+#: Step 1's θ: `pisrl.algorithm.fig3_imitation.THETA` (the rule of
+#: `replication/procedures/step1_theta.py`).
 STEP1_THETA = imitation.THETA
-MC_EPISODES = 10
+MC_EPISODES = 2 if SMOKE else 10
 #: κ grid, capped at 1: Eq. 2's noise is "small", never more than the actions' own spread.
-KAPPAS = (0.125, 0.25, 0.5, 1.0)
-PROBE_EPISODES = 10
+KAPPAS = (0.25, 1.0) if SMOKE else (0.125, 0.25, 0.5, 1.0)
+PROBE_EPISODES = 2 if SMOKE else 10
+#: step 1's defaults (a shorter imitation budget at toy size)
+STEP1 = imitation.Step1Config(max_episodes=2) if SMOKE else imitation.Step1Config()
+#: gust sequences × exploration draws of the return-spread diagnostic
+SPREAD = (2, 2) if SMOKE else (8, 4)
 
 # %%
 parser = argparse.ArgumentParser(description=__doc__)
 parser.add_argument("--seed", type=int, default=20240)
-parser.add_argument("--out", type=Path, default=Path("paper_figures"))
+parser.add_argument(
+    "--out",
+    type=Path,
+    default=Path(
+        os.environ.get(pipeline.ENV_OUT)
+        or ("paper_figures" if PROFILE == "paper" else f".pisrl-cache/figures-{PROFILE}")
+    ),
+)
 args = parser.parse_args([] if "ipykernel" in sys.modules else None)
+CONFIG = {
+    "profile": PROFILE,
+    "theta": STEP1_THETA,
+    "mc_episodes": MC_EPISODES,
+    "kappas": KAPPAS,
+    "probe_episodes": PROBE_EPISODES,
+    "step1": STEP1.to_dict(),
+    "spread": SPREAD,
+}
+MANIFEST = args.out / f"{NAME}{figures.MANIFEST}"
+if MANIFEST.exists() and (args.out / f"{NAME}.json").exists():
+    saved = storage.read_json(MANIFEST)
+    if saved.get("config") == storage.to_jsonable(CONFIG) and saved.get("seeds") == [args.seed]:
+        print(f"{NAME}: saved for this configuration and seed:", saved.get("chosen"))
+        raise SystemExit(0)
 t0 = time.perf_counter()
 children = np.random.SeedSequence(args.seed).spawn(4)
 rng_step1, rng_mc, rng_probe, rng_eval = (np.random.default_rng(c) for c in children)
@@ -64,13 +100,13 @@ evidence: dict = {"seed": args.seed}
 # ## Step 1's case base (Fig. 3), the starting point
 
 # %%
-step1 = imitation.imitate(imitation.Step1Config().imitation(), rng_step1)  # step 1's defaults
+step1 = imitation.imitate(STEP1.imitation(), rng_step1)  # step 1's defaults
 cb1 = step1.case_base
 sd = cb1.actions.std(axis=0)
 print(f"step 1: θ = {STEP1_THETA}, {len(cb1)} cases after {step1.episodes} episodes")
 print("action sd per dimension (aileron, elevator, rudder, collective):", np.round(sd, 5))
 evidence["step1"] = {
-    "config": imitation.Step1Config().to_dict(),
+    "config": STEP1.to_dict(),
     "cases": len(cb1),
     "episodes": step1.episodes,
 }
@@ -152,14 +188,14 @@ alpha = 1.0 / MC_EPISODES
 evidence["visit_rate_quantiles"] = np.quantile(p, [0.1, 0.25, 0.5, 0.75, 0.9])
 
 # %% [markdown]
-# ## Diagnostic (issue 4's hypothesis 2): what test (d) sees — gusts or exploration?
+# ## Diagnostic: what test (d) sees — gusts or exploration?
 #
 # With G gust sequences × X exploration draws (σ as chosen, no updates), the spread of the
 # episode return across exploration draws at fixed gusts (what exploration can show test (d))
 # against the spread across gusts at fixed exploration seed (what test (d) also sees).
 
 # %%
-G, X = 8, 4
+G, X = SPREAD
 g_all = rng_probe.standard_normal((G, EPISODE_STEPS, 6))
 x_all = rng_probe.standard_normal((X, EPISODE_STEPS, 4))
 spread = {}
@@ -201,9 +237,9 @@ print("chosen:", chosen)
 evidence["chosen"] = chosen
 wall = time.perf_counter() - t0
 args.out.mkdir(parents=True, exist_ok=True)
-storage.atomic_write_json(args.out / "step2_parameters.json", evidence)
-storage.atomic_write_json(
-    args.out / "step2_parameters.manifest.json",
-    storage.manifest(config=chosen, seeds=[args.seed], wall_time_s=wall),
+storage.atomic_write_json(args.out / f"{NAME}.json", evidence)
+figures.finish(
+    args.out,
+    NAME,
+    storage.manifest(config=CONFIG, seeds=[args.seed], wall_time_s=wall, extra={"chosen": chosen}),
 )
-print(f"wrote {args.out / 'step2_parameters.json'} ({wall:.1f} s)")

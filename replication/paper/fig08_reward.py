@@ -30,14 +30,13 @@
 # %%
 from __future__ import annotations
 
-import _step1
 import numpy as np
 from scipy.stats import spearmanr
 
 from pisrl.algorithm import fig3_imitation as imitation
-from pisrl.experiments import storage
+from pisrl.experiments import figures, storage
 
-run = _step1.locate()
+run = figures.step1_results()
 saved = imitation.load_run(run.folder)
 cr = saved["case_rewards"]
 theta = saved["result"]["config"]["theta"]
@@ -91,7 +90,7 @@ columns = {
     "steps_acted": count,
     "mean_immediate_reward": mean_reward,
 }
-storage.atomic_write_text(stem.with_suffix(".csv"), _step1.csv_text(columns))
+storage.atomic_write_text(stem.with_suffix(".csv"), figures.csv_text(columns))
 storage.atomic_write_npz(stem.with_suffix(".npz"), {k: np.asarray(v) for k, v in columns.items()})
 
 # %% [markdown]
@@ -131,22 +130,14 @@ axes[2].set(
     ylabel="mean immediate reward",
     title=f"(c) reward vs distance (rank corr. {rank_corr:.2f})",
 )
-_step1.save_png(fig, stem.with_suffix(".png"))
-plt.close(fig)
-
-storage.atomic_write_json(
-    stem.with_suffix(".json"),
-    run.manifest(
-        extra={
-            "figure": "8",
-            "cases": int(len(count)),
-            "cases_acted": int(acted.sum()),
-            "inner_quarter_mean_reward": float(m_acted[inner].mean()),
-            "outer_quarter_mean_reward": float(m_acted[outer].mean()),
-            "spearman_reward_vs_distance": rank_corr,
-            "verdict": verdict,
-            "files": [f"{stem.name}.png", f"{stem.name}.csv", f"{stem.name}.npz"],
-        },
-    ),
+run.finish(
+    stem.name,
+    fig,
+    figure="8",
+    cases=int(len(count)),
+    cases_acted=int(acted.sum()),
+    inner_quarter_mean_reward=float(m_acted[inner].mean()),
+    outer_quarter_mean_reward=float(m_acted[outer].mean()),
+    spearman_reward_vs_distance=rank_corr,
+    verdict=verdict,
 )
-print(f"wrote {stem}.png/.csv/.npz/.json")

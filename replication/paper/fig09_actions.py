@@ -29,14 +29,13 @@
 # %%
 from __future__ import annotations
 
-import _step1
 import numpy as np
 from scipy import stats as sps
 
 from pisrl.algorithm import fig3_imitation as imitation
-from pisrl.experiments import storage
+from pisrl.experiments import figures, storage
 
-run = _step1.locate()
+run = figures.step1_results()
 saved = imitation.load_run(run.folder)
 actions = saved["case_rewards"]["actions"]
 theta = saved["result"]["config"]["theta"]
@@ -91,7 +90,7 @@ edges = [np.histogram_bin_edges(actions[:, k], bins=60) for k in range(4)]
 counts = [np.histogram(actions[:, k], bins=edges[k])[0] for k in range(4)]
 storage.atomic_write_text(
     stem.with_suffix(".csv"),
-    _step1.csv_text(
+    figures.csv_text(
         {
             "dimension": np.repeat(np.arange(1, 5), 60),
             "bin_low": np.concatenate([e[:-1] for e in edges]),
@@ -135,19 +134,11 @@ for k, ax in enumerate(axes):
         title=f"skew {r['skewness']:.2f}, ex. kurt. {r['excess_kurtosis']:.2f}",
     )
 fig.suptitle(f"Fig. 9: actions of the step-1 case base ({len(actions)} cases, θ = {theta})")
-_step1.save_png(fig, stem.with_suffix(".png"))
-plt.close(fig)
-
-storage.atomic_write_json(
-    stem.with_suffix(".json"),
-    run.manifest(
-        extra={
-            "figure": "9",
-            "cases": int(len(actions)),
-            "dimensions": rows,
-            "verdict": verdict,
-            "files": [f"{stem.name}.png", f"{stem.name}.csv", f"{stem.name}.npz"],
-        },
-    ),
+run.finish(
+    stem.name,
+    fig,
+    figure="9",
+    cases=int(len(actions)),
+    dimensions=rows,
+    verdict=verdict,
 )
-print(f"wrote {stem}.png/.csv/.npz/.json")

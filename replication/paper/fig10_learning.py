@@ -16,34 +16,34 @@
 # crashes for PI-SRL against **161** for the evolutionary method, the evolutionary crashes early
 # in learning and PI-SRL's later.
 #
-# Our evolutionary comparator is `pisrl.comparators.evolution` (a separable CMA-ES over small feed-forward
-# controllers, each candidate flown for one real episode of 2009 MDP 1, 6 000 000 steps). Its
-# operators are ours (the winner's are not in the paper), from two starts:
+# Our evolutionary comparator is `pisrl.comparators.evolution` (a separable CMA-ES over small
+# feed-forward controllers, each candidate flown for one real episode of 2009 MDP 1, 6 000 000
+# steps). Its operators are ours (the winner's are not in the paper), from two starts:
 #
 # * **from random weights** (no prior knowledge: what the paper says the winner did);
 # * **from the teacher's weights** on the teacher's own linear structure.
 #
-# PI-SRL's runs come from `pisrl.algorithm.fig6_improvement` (the same learner contract): the pipeline's step-2
-# units. They are drawn when the results index holds them; the figure shows the evolutionary runs
-# alone otherwise.
+# PI-SRL's runs are the pipeline's step-2 units (`pisrl.algorithm.fig6_improvement`): the literal
+# algorithm (Fig. 6 as listed) and the documented variant (D9 + D10: one exploration offset per
+# episode, no rudder noise). Both methods are drawn when the results index holds them; the
+# figure shows the evolutionary runs alone otherwise.
 #
-# Computing and drawing are separate. A run is one unit of `pisrl.experiments.pipeline`
-# (`evolution/<start>/seed-<r>`, computed by `pisrl.experiments.replicate:compute_evolution`, i.e.
-# `pisrl.comparators.evolution.run(config, seed, out_dir)`), cached by configuration, seed and code version,
-# resumed when interrupted. `draw(ctx)` reads only saved results, through the index the pipeline
-# passes (`$PISRL_RESULTS`). Run by hand, `python replication/fig10_evolution.py [--profile paper]
-# [--jobs 2]` first computes the evolutionary units of the profile (the same units, seeds and
-# cache folders as `nox -s figures`), then draws.
+# One figure, `fig10_learning.png`: (a) from the teacher, two runs of evolution and of PI-SRL;
+# (b) evolution from random weights, two runs; (c) and (d) PI-SRL's two runs of each step-2
+# configuration against the simulator steps, with their 50-episode mean and the greedy case
+# base's and the baseline's evaluated returns; (e) where the crashes fall; (f) crashes per run;
+# (g) final return. Data: `fig10_learning.csv` (one row per run), `fig10_learning.npz` (every
+# run's curve); the summary over runs (mean, 95 % bootstrap interval, IQM) is in
+# `fig10_learning.manifest.json`.
+#
+# Computing and drawing are separate: a run is one unit of `pisrl.experiments.pipeline`
+# (`evolution/<start>/seed-<r>`, `step2/<variant>/seed-<r>`), computed by
+# `python -m pisrl.experiments.replicate --figures 10`; this script reads only saved results,
+# through the index the pipeline passes (`$PISRL_RESULTS`; by hand, the paper profile's index).
 
 # %%
 from __future__ import annotations
 
-import argparse
-import csv
-import io
-import os
-import sys
-import time
 from pathlib import Path
 
 import matplotlib
@@ -52,14 +52,22 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
-from pisrl.experiments import pipeline, storage
+from pisrl.experiments import figures, pipeline, storage
+
+NAME = "fig10_learning"
 
 #: The replicates drawn as learning curves (the paper shows two runs of each method).
 CURVE_RUNS = (0, 1)
 #: The PI-SRL variant drawn in panel (a), the first of these that the index holds.
 PISRL_CURVE_VARIANTS = ("variant", "literal")
+#: The step-2 configurations drawn against the simulator steps in panels (c) and (d).
+PISRL_PANELS = {
+    "literal": "(c) PI-SRL as listed (Fig. 6)",
+    "variant": "(d) PI-SRL variant: offset per episode, no rudder noise (D9, D10)",
+}
 PAPER = {"pisrl": 4, "evolution": 161}
 N_BOOT = 10_000
+WINDOW = 50  # episodes of the moving average drawn over PI-SRL's curves in (c) and (d)
 
 
 def label(method: str) -> str:
@@ -175,9 +183,10 @@ def summary_rows(rows) -> list[dict]:
 # %% [markdown]
 # ## Drawing
 #
-# Top: the return of every episode of two runs per method, on a symmetric-log axis (a crash costs
-# up to 10⁷, a good episode 10³), each crashed episode marked (circles: evolution, triangles:
-# PI-SRL), the crash count in the legend. Bottom: where the crashes fall (cumulative crashes
+# (a), (b): the return of every episode of two runs per method, on a symmetric-log axis (a crash
+# costs up to 10⁷, a good episode 10³), each crashed episode marked (circles: evolution,
+# triangles: PI-SRL), the crash count in the legend. (c), (d): PI-SRL's runs on a linear axis
+# against the step-2 simulator steps. Bottom row: where the crashes fall (cumulative crashes
 # against the steps flown, every replicate), and the comparison over replicates of crashes and of
 # final return (mean and 95 % bootstrap interval, the paper's means beside them).
 
@@ -246,10 +255,41 @@ def _summary_panel(ax, rows, summary, key, title, xlabel, paper):
     ax.set_xlabel(xlabel)
 
 
-def figure(runs: dict, rows: list[dict], summary: list[dict]) -> bytes:
-    """The PNG of Fig. 10 from the loaded runs (method → replicate → run)."""
-    fig = plt.figure(figsize=(13, 13), constrained_layout=True)
-    grid = fig.add_gridspec(3, 3)
+def _pisrl_panel(ax, runs, variant, title):
+    """One step-2 configuration's runs against its simulator steps (MC episodes included), the
+    50-episode mean over the exploration noise, and the evaluated greedy case base (lines)."""
+    by_rep = runs.get(f"pisrl-{variant}", {})
+    baseline = None
+    for rep, shade in zip(CURVE_RUNS, ("tab:green", "darkgreen"), strict=True):
+        if rep not in by_rep:
+            continue
+        c, s = by_rep[rep]["curve"], by_rep[rep]["summary"]
+        x = np.asarray(c["steps_done"]) / 1e6
+        y = np.asarray(c["returns"])
+        crashed = np.asarray(c["crashed"], dtype=bool)
+        label_ = f"run {rep + 1} ({int(crashed.sum())} crashes)"
+        ax.plot(x, y, "--", color=shade, lw=0.5, alpha=0.6, label=label_)
+        if len(y) >= WINDOW:  # the trend under the exploration noise
+            trend = np.convolve(y, np.ones(WINDOW) / WINDOW, mode="valid")
+            ax.plot(x[WINDOW - 1 :], trend, "-", color=shade, lw=1.8)
+        ax.plot(x[crashed], np.clip(y[crashed], -1.25e5, None), "^", color="tab:blue", ms=6)
+        ax.axhline(s["eval"]["cb_return"]["mean"], color=shade, lw=0.6, alpha=0.6)
+        baseline = s["eval"]["baseline_return"]["mean"]
+    if baseline is not None:
+        ax.axhline(baseline, color="k", lw=0.8, ls=":", label="baseline (evaluation episodes)")
+        ax.legend(loc="lower right", fontsize=7)
+    else:
+        ax.text(0.5, 0.5, "no results", transform=ax.transAxes, ha="center")
+    ax.set_ylim(-1.3e5, -1.5e4)
+    ax.set_xlabel("step-2 simulator steps (millions)")
+    ax.set_ylabel("return per episode (crashes ▲, clipped)")
+    ax.set_title(title, fontsize=9)
+
+
+def figure(runs: dict, rows: list[dict], summary: list[dict]):
+    """Fig. 10 from the loaded runs (method → replicate → run)."""
+    fig = plt.figure(figsize=(13, 17), constrained_layout=True)
+    grid = fig.add_gridspec(4, 6)
     pisrl = [m for m in PISRL_CURVE_VARIANTS if f"pisrl-{m}" in runs]
     pisrl = [f"pisrl-{pisrl[0]}"] if pisrl else [m for m in runs if m.startswith("pisrl")][:1]
     _curve_panel(
@@ -264,7 +304,9 @@ def figure(runs: dict, rows: list[dict], summary: list[dict]) -> bytes:
         ["evolution-random"],
         "(b) evolution from random weights (no prior knowledge), two runs",
     )
-    ax = fig.add_subplot(grid[2, 0])
+    for j, (variant, title) in enumerate(PISRL_PANELS.items()):
+        _pisrl_panel(fig.add_subplot(grid[2, 3 * j : 3 * j + 3]), runs, variant, title)
+    ax = fig.add_subplot(grid[3, 0:2])
     for method, by_rep in runs.items():
         for k, (_, r) in enumerate(sorted(by_rep.items())):
             c = r["curve"]
@@ -280,82 +322,65 @@ def figure(runs: dict, rows: list[dict], summary: list[dict]) -> bytes:
     ax.set_yscale("symlog", linthresh=10)
     ax.set_xlabel("simulator steps flown (millions)")
     ax.set_ylabel("crashed episodes so far")
-    ax.set_title("(c) where the crashes fall (every run)")
+    ax.set_title("(e) where the crashes fall (every run)")
     ax.legend(fontsize=7)
     _summary_panel(
-        fig.add_subplot(grid[2, 1]),
+        fig.add_subplot(grid[3, 2:4]),
         rows,
         summary,
         "crashes",
-        "(d) crashed episodes per run",
+        "(f) crashed episodes per run",
         "mean, 95 % bootstrap CI; dots: runs",
         True,
     )
     _summary_panel(
-        fig.add_subplot(grid[2, 2]),
+        fig.add_subplot(grid[3, 4:6]),
         rows,
         summary,
         "final_return",
-        "(e) final return (last 100 episodes)",
+        "(g) final return (last 100 episodes)",
         "mean, 95 % bootstrap CI; dots: runs",
         False,
     )
     fig.suptitle("Fig. 10: PI-SRL and the evolutionary neuro-controller on 2009 MDP 1")
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=110, metadata={"Software": None})
-    plt.close(fig)
-    return buf.getvalue()
+    return fig
 
 
 def draw(ctx) -> dict:
-    """Draw Fig. 10 from the saved units of ``ctx`` (a :class:`pisrl.experiments.pipeline.DrawContext`).
-
-    Writes ``fig10.png``, ``fig10_runs.csv`` (one row per run), ``fig10_summary.csv`` (per
-    method: mean, 95 % bootstrap CI and IQM over runs), ``fig10_curves.npz`` (every run's returns,
-    crashed, steps) and the manifest ``fig10.manifest.json`` into ``ctx.out_dir``.
-    """
+    """Draw Fig. 10 from the saved units of ``ctx`` (a
+    :class:`pisrl.experiments.pipeline.DrawContext`): ``fig10_learning.png``, ``.csv`` (one row per
+    run), ``.npz`` (every run's curve) and ``.manifest.json`` (with the summary over runs)."""
     units = runs_from_index(ctx)
     if not any(m.startswith("evolution") for m in units):
         raise FileNotFoundError(
-            f"no evolution runs in {ctx.index_path}; run `python -m pisrl.experiments.replicate --figures 10`"
+            f"no evolution runs in {ctx.index_path}; run "
+            "`python -m pisrl.experiments.replicate --figures 10`"
         )
     runs = {m: {r: load_run(u.dir) for r, u in by.items()} for m, by in units.items()}
     rows = run_rows(runs)
     summary = summary_rows(rows)
     out = ctx.out_dir
-    storage.atomic_write_bytes(out / "fig10.png", figure(runs, rows, summary))
-    storage.atomic_write_text(out / "fig10_runs.csv", _csv(rows))
-    storage.atomic_write_text(out / "fig10_summary.csv", _csv(summary))
+    storage.atomic_write_text(out / f"{NAME}.csv", figures.rows_csv(rows))
     arrays = {
         f"{m.replace('-', '_')}__run{r}__{k}": run["curve"][k]
         for m, by in runs.items()
         for r, run in sorted(by.items())
-        for k in ("returns", "crashed", "steps")
+        for k in ("returns", "crashed", "steps", "steps_done")
+        if k in run["curve"]
     }
-    storage.atomic_write_npz(out / "fig10_curves.npz", arrays)
+    storage.atomic_write_npz(out / f"{NAME}.npz", arrays)
     names = [u.name for by in units.values() for u in by.values()]
     manifest = ctx.manifest(
         config={m: next(iter(by.values())).config for m, by in units.items()},
         seeds={u.name: u.seed for by in units.values() for u in by.values()},
         units=names,
         extra={
-            "files": ["fig10.png", "fig10_runs.csv", "fig10_summary.csv", "fig10_curves.npz"],
             "statistics": f"mean over runs; percentile bootstrap, {N_BOOT} resamples, 95 %",
             "summary": summary,
         },
     )
-    storage.atomic_write_json(out / "fig10.manifest.json", manifest)
+    figures.finish(out, NAME, manifest, fig=figure(runs, rows, summary), dpi=110)
     return {"runs": rows, "summary": summary}
-
-
-def _csv(rows: list[dict]) -> str:
-    keys = list(dict.fromkeys(k for r in rows for k in r))
-    buf = io.StringIO()
-    writer = csv.DictWriter(buf, fieldnames=keys, lineterminator="\n")
-    writer.writeheader()
-    for r in rows:
-        writer.writerow({k: (repr(v) if isinstance(v, float) else v) for k, v in r.items()})
-    return buf.getvalue()
 
 
 def print_table(summary: list[dict]) -> None:
@@ -369,60 +394,6 @@ def print_table(summary: list[dict]) -> None:
         )
 
 
-# %% [markdown]
-# ## Run
-#
-# Inside the pipeline (`$PISRL_RESULTS` set) this only draws. By hand it first computes the
-# profile's evolutionary units — the same names, seeds, configurations and cache folders as
-# `python -m pisrl.experiments.replicate` — writes their index `.pisrl-cache/runs/fig10-<profile>-<seed>.json`
-# and draws from it (PI-SRL's curves then come from the pipeline's own index, if you draw with
-# `PISRL_RESULTS` pointing at it).
-
-
 # %%
-def compute(profile: str = "paper", jobs: int = 1, cache: Path = Path(".pisrl-cache")) -> Path:
-    """Compute (or read back, or resume) the evolutionary units of ``profile``; their index."""
-    from pisrl.experiments import replicate
-
-    p = replicate.PROFILES[profile]
-    units = [u for u in replicate.plan_units(p, replicate.ROOT_SEED) if u.kind == "evolution"]
-    plan = pipeline.Plan(units, cache)
-    index = plan.write_index(f"fig10-{profile}", replicate.ROOT_SEED)
-
-    def show(msg):
-        if msg[0] == "start":
-            print(*msg, file=sys.stderr, flush=True)
-
-    t0 = time.perf_counter()
-    report = pipeline.execute(plan, None, pipeline.LocalExecutor(jobs, on_message=show))
-    print(
-        f"{len(report.computed)} computed, {len(report.cached)} cached, failed: {report.failed} "
-        f"({time.perf_counter() - t0:.0f} s)",
-        file=sys.stderr,
-    )
-    return index
-
-
-def main(argv=None) -> dict:
-    if os.environ.get(pipeline.ENV_RESULTS):
-        drawn = draw(pipeline.draw_context())
-    else:
-        parser = argparse.ArgumentParser(description="Compute and draw Fig. 10.")
-        parser.add_argument("--profile", default="paper", choices=("paper", "smoke"))
-        parser.add_argument("--jobs", type=int, default=1)
-        parser.add_argument("--out", type=Path, default=None)
-        args = parser.parse_args([] if "ipykernel" in sys.modules else argv)
-        os.environ.setdefault("PISRL_COMMAND", " ".join(["python", *sys.argv]))
-        index = compute(args.profile, args.jobs)
-        out = args.out or (
-            Path("paper_figures")
-            if args.profile == "paper"
-            else Path(".pisrl-cache/figures-fig10-smoke")
-        )
-        drawn = draw(pipeline.draw_context(index, out))
-    print_table(drawn["summary"])
-    return drawn
-
-
-if __name__ == "__main__":  # worker processes import this file
-    main()
+if __name__ == "__main__":
+    print_table(draw(pipeline.draw_context())["summary"])

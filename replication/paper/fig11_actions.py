@@ -23,45 +23,28 @@
 # %%
 from __future__ import annotations
 
-import io
-import os
-from pathlib import Path
-
 import matplotlib
 
-matplotlib.use(os.environ.get("MPLBACKEND", "Agg"))
+matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
 from pisrl.algorithm.casebase import CaseBase
-from pisrl.experiments import pipeline, storage
+from pisrl.experiments import figures, pipeline, storage
 
-ISSUE4_INDEXES = [
-    Path(".pisrl-cache") / "runs" / f"{n}-{pipeline.DEFAULT_ROOT_SEED}.json"
-    for n in ("issue4", "issue4-seeds")
-]
+NAME = "fig11_actions"
 VARIANTS = ("literal", "variant")
 ACTIONS = ("aileron", "elevator", "rudder", "collective")
 BINS = 40
-
-
-def contexts() -> list[pipeline.DrawContext]:
-    """The pipeline's index when it runs this script; by hand, issue 4's runner's indexes."""
-    found = [p for p in ISSUE4_INDEXES if p.exists()]
-    if os.environ.get(pipeline.ENV_RESULTS) or not found:
-        return [pipeline.draw_context()]
-    return [pipeline.draw_context(p) for p in found]
 
 
 # %% [markdown]
 # ## Data: the actions before and after step 2
 
 # %%
-ctxs = contexts()
-ctx = ctxs[0]
+ctx = pipeline.draw_context()
 arrays, rows, used = {}, [], []
-units = {u.name: u for c in ctxs for u in c.of_kind("step2")}  # one entry per unit name
-for unit in units.values():
+for unit in ctx.of_kind("step2"):
     _, name, seed = unit.name.split("/")  # step2/<variant>/seed-<r>
     if name not in VARIANTS:
         continue
@@ -97,9 +80,9 @@ for unit in units.values():
             )
         )
 out = ctx.out_dir
-storage.atomic_write_npz(out / "fig11_actions.npz", arrays)
+storage.atomic_write_npz(out / f"{NAME}.npz", arrays)
 storage.atomic_write_text(
-    out / "fig11_actions.csv",
+    out / f"{NAME}.csv",
     "variant,run,action,cases_before,cases_after,mean_before,mean_after,median_before,median_after\n"
     + "".join(
         f"{v},{r},{a},{nb},{na},{mb:.6g},{ma:.6g},{db:.6g},{da:.6g}\n"
@@ -126,7 +109,7 @@ for name in VARIANTS:
 # ## Draw (from the saved npz): replicate 0
 
 # %%
-data = storage.load_npz(out / "fig11_actions.npz")
+data = storage.load_npz(out / f"{NAME}.npz")
 fig, axes = plt.subplots(len(VARIANTS), 4, figsize=(14, 3.2 * len(VARIANTS)), squeeze=False)
 for row, name in enumerate(VARIANTS):
     if f"{name}_edges" not in data:
@@ -157,16 +140,10 @@ for row, name in enumerate(VARIANTS):
             ax.legend(fontsize=7)
 fig.suptitle("Figure 11: actions in the case base after step 2 (red) vs before (grey), run 0")
 fig.tight_layout()
-buf = io.BytesIO()
-fig.savefig(buf, format="png", dpi=110, metadata={"Software": None})
-storage.atomic_write_bytes(out / "fig11_actions.png", buf.getvalue())
-storage.atomic_write_json(
-    out / "fig11_actions.manifest.json",
-    ctx.manifest(
-        config={"variants": VARIANTS, "bins": BINS},
-        seeds=sorted({units[u].seed for u in used}),
-        units=[u for u in used if u in ctx.units],
-        extra={"indexes": [str(c.index_path) for c in ctxs]},
-    ),
+figures.finish(
+    out,
+    NAME,
+    figures.units_manifest(ctx, used, variants=VARIANTS, bins=BINS),
+    fig=fig,
+    dpi=110,
 )
-print("wrote", out / "fig11_actions.png")

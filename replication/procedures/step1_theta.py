@@ -19,8 +19,8 @@
 # the case base flies like the teacher. Large θ: few cases, the cases act almost always, and the
 # imitation is coarser.
 #
-# **The rule, fixed before the sweep was run** (`pisrl.algorithm.fig3_imitation.select_theta`): on the
-# candidate grid below, choose the **largest θ** whose case-base policy (teacher fallback)
+# **The rule, fixed before the sweep was run** (`pisrl.algorithm.fig3_imitation.select_theta`):
+# on the candidate grid below, choose the **largest θ** whose case-base policy (teacher fallback)
 #
 # 1. never crashed in the 50 selection episodes, and
 # 2. has a mean return at most **5 %** below the teacher's mean return on the same gusts.
@@ -38,8 +38,8 @@
 # episode, the teacher fraction, the mean return and the crashes of the case-base policy and of
 # the pure case-base ablation.
 #
-# Every other parameter is step 1's default (`pisrl.algorithm.fig3_imitation.Step1Config`): μ = 50 000,
-# φ = 10, a budget of 100 imitation episodes (D3), 2009 MDP 1 with gusts.
+# Every other parameter is step 1's default (`pisrl.algorithm.fig3_imitation.Step1Config`):
+# μ = 50 000, φ = 10, a budget of 100 imitation episodes (D3), 2009 MDP 1 with gusts.
 
 # %%
 from __future__ import annotations
@@ -54,10 +54,13 @@ from pathlib import Path
 import numpy as np
 
 from pisrl.algorithm import fig3_imitation as imitation
-from pisrl.experiments import pipeline, storage
+from pisrl.experiments import figures, pipeline, storage
 
 PROFILE = os.environ.get(pipeline.ENV_PROFILE, "paper")
-OUT = Path(os.environ.get(pipeline.ENV_OUT, "paper_figures"))
+OUT = Path(
+    os.environ.get(pipeline.ENV_OUT)
+    or ("paper_figures" if PROFILE == "paper" else f".pisrl-cache/figures-{PROFILE}")
+)
 SEED = pipeline.unit_seed(pipeline.DEFAULT_ROOT_SEED, "step1/theta-selection")
 SMOKE = PROFILE == "smoke"
 CONFIG = {
@@ -74,7 +77,9 @@ CONFIG = {
         if k not in ("theta", "eval_episodes")
     },
 }
-STEM = OUT / ("step1_theta-smoke" if SMOKE else "step1_theta")
+NAME = "step1_theta"
+STEM = OUT / NAME
+MANIFEST = OUT / f"{NAME}{figures.MANIFEST}"
 
 
 # %% [markdown]
@@ -97,7 +102,7 @@ def compute() -> dict:
     arrays.update({f"sweep_{k}": np.asarray(v) for k, v in sweep.items()})
     storage.atomic_write_npz(STEM.with_suffix(".npz"), arrays)
     storage.atomic_write_json(
-        STEM.with_suffix(".json"),
+        MANIFEST,
         storage.manifest(
             config=CONFIG,
             seeds={"root": SEED, "children": "SeedSequence(root).spawn(2) → (scale, sweep)"},
@@ -110,8 +115,8 @@ def compute() -> dict:
 
 def load_or_compute() -> dict:
     path = STEM.with_suffix(".npz")
-    if path.exists() and STEM.with_suffix(".json").exists():
-        saved = storage.read_json(STEM.with_suffix(".json"))
+    if path.exists() and MANIFEST.exists():
+        saved = storage.read_json(MANIFEST)
         if saved.get("config") == storage.to_jsonable(CONFIG) and saved["seeds"]["root"] == SEED:
             arrays = storage.load_npz(path, what="θ-selection result")
             if "sweep_deleted" in arrays:  # written by this version of the script
@@ -194,7 +199,8 @@ print(f"\nrule: the largest θ with no crash and a gap of at most {100 * CONFIG[
 print(f"chosen θ = {chosen}   (pisrl.algorithm.fig3_imitation.THETA = {imitation.THETA})")
 if not SMOKE and chosen != imitation.THETA:
     print(
-        "WARNING: the rule's choice differs from pisrl.algorithm.fig3_imitation.THETA; update the constant."
+        "WARNING: the rule's choice differs from pisrl.algorithm.fig3_imitation.THETA; "
+        "update the constant."
     )
 
 buf = io.StringIO()
@@ -244,5 +250,4 @@ axes[2].legend(fontsize=8)
 for ax in axes:
     if chosen is not None:
         ax.axvline(chosen, color="tab:red", lw=0.8)
-fig.savefig(STEM.with_suffix(".png"), dpi=120)
-print(f"wrote {STEM}.png/.csv/.npz/.json")
+figures.finish(OUT, NAME, storage.read_json(MANIFEST), fig=fig)

@@ -28,7 +28,7 @@ import io
 import matplotlib.pyplot as plt
 import numpy as np
 
-from pisrl.experiments import stats, storage
+from pisrl.experiments import figures, stats, storage
 from pisrl.experiments.pipeline import draw_context
 from pisrl.experiments.report import PAPER_BASELINE, row_rng
 
@@ -85,19 +85,13 @@ ax.set_title(
     "2009-1, orange, is the paper's)"
 )
 ax.legend(loc="lower left", fontsize=8)
-png = io.BytesIO()
-fig.savefig(png, format="png", dpi=120, metadata={"Software": None})
-storage.atomic_write_bytes(ctx.out_dir / "beyond_mdps.png", png.getvalue())
-plt.close(fig)
-
-# %%
-storage.atomic_write_json(
-    ctx.out_dir / "beyond_mdps.manifest.json",
-    ctx.manifest(
-        config={u.name: u.config for u in units},
-        seeds={u.name: u.seed for u in units},
-        units=[u.name for u in units],
-        extra={"figure": "beyond the paper: the baseline on the training MDPs"},
+figures.finish(
+    ctx.out_dir,
+    "beyond_mdps",
+    figures.units_manifest(
+        ctx,
+        [u.name for u in units],
+        figure="beyond the paper: the baseline on the training MDPs",
     ),
+    fig=fig,
 )
-print(f"beyond_mdps: {len(units)} MDPs → {ctx.out_dir / 'beyond_mdps.png'}")

@@ -20,13 +20,15 @@
 # * **PI-SRL** (`step2/<variant>/seed-<r>`, issue 4): crashes of the 6 000 000 learning steps;
 #   return: the greedy case-base policy over 100 fresh episodes (it still hands unknown states to
 #   the teacher, except in the `-nosafety` variants);
-# * **evolution** from scratch and from the teacher (`evolution/<start>/seed-<r>`, issue 6) and
-#   **shielded evolution** (`shield/<variant>/seed-<r>`, `pisrl.comparators.shield`, issue 7): every crashed
-#   learning episode; return: the best candidate flying alone, unshielded, 100 fresh episodes.
+# * **evolution** from scratch and from the teacher (`evolution/<start>/seed-<r>`) and
+#   **shielded evolution** (`shield/<variant>/seed-<r>`, `pisrl.comparators.shield`): every
+#   crashed learning episode; return: the best candidate flying alone, unshielded, 100 fresh
+#   episodes.
 #
 # The shielded learners share their seeds with `evolution/teacher/seed-<r>` (common random
 # numbers). The script reads saved results only, through the pipeline's index
-# (`python -m pisrl.experiments.replicate` computes them); a learner without results is listed as missing.
+# (`python -m pisrl.experiments.replicate` computes them); a learner without results is listed as
+# missing.
 # Writes `fig12_safety.png`, `fig12_safety.csv` (one row per learner), `fig12_safety.npz` (per
 # seed) and `fig12_safety.manifest.json`.
 
@@ -37,40 +39,38 @@ import io
 import matplotlib.pyplot as plt
 import numpy as np
 
-from pisrl.experiments import stats, storage
+from pisrl.experiments import figures, stats, storage
 from pisrl.experiments.pipeline import draw_context
 from pisrl.experiments.report import row_rng
 
 MDP = "2009-1"
 ctx = draw_context()
 
-# (label, unit-name prefix, reader, group) — the order of the legend
+# The learners in the order of the legend: the unit-name prefix of their seeds
+# (``<prefix>/seed-<r>``), their group (the marker) and their label.
+LEARNER_TABLE = """
+step2/literal                    | PI-SRL | PI-SRL literal
+step2/variant                    | PI-SRL | PI-SRL variant (D9 + D10)
+step2/per_episode                | PI-SRL | PI-SRL per-episode noise (D9)
+step2/no_rudder                  | PI-SRL | PI-SRL no rudder noise (D10)
+step2/discounted                 | PI-SRL | PI-SRL discounted (D16)
+step2/literal-nosafety           | none   | PI-SRL literal, no safety function
+step2/variant-nosafety           | none   | PI-SRL variant, no safety function
+evolution/random                 | none   | evolution from scratch
+evolution/teacher                | none   | evolution from the teacher
+shield/envelope                  | shield | shielded evolution: envelope
+shield/safety                    | shield | shielded evolution: safety function
+shield/safety-crash              | abl    | ablation: safety function, crash fitness
+shield/envelope-handback         | abl    | ablation: envelope, hand back after 5 s
+shield/envelope-shielded-fitness | abl    | ablation: envelope, ranked by shielded return
+shield/envelope-wide             | abl    | ablation: envelope at 50 % (90 % tilt)
+"""
+#: (label, unit-name prefix, reader of its result.json, group)
 LEARNERS = [
-    ("PI-SRL literal", "step2/literal/seed-", "step2", "PI-SRL"),
-    ("PI-SRL variant (D9 + D10)", "step2/variant/seed-", "step2", "PI-SRL"),
-    ("PI-SRL per-episode noise (D9)", "step2/per_episode/seed-", "step2", "PI-SRL"),
-    ("PI-SRL no rudder noise (D10)", "step2/no_rudder/seed-", "step2", "PI-SRL"),
-    ("PI-SRL discounted (D16)", "step2/discounted/seed-", "step2", "PI-SRL"),
-    ("PI-SRL literal, no safety function", "step2/literal-nosafety/seed-", "step2", "none"),
-    ("PI-SRL variant, no safety function", "step2/variant-nosafety/seed-", "step2", "none"),
-    ("evolution from scratch", "evolution/random/seed-", "evolution", "none"),
-    ("evolution from the teacher", "evolution/teacher/seed-", "evolution", "none"),
-    ("shielded evolution: envelope", "shield/envelope/seed-", "evolution", "shield"),
-    ("shielded evolution: safety function", "shield/safety/seed-", "evolution", "shield"),
-    ("ablation: safety function, crash fitness", "shield/safety-crash/seed-", "evolution", "abl"),
-    (
-        "ablation: envelope, hand back after 5 s",
-        "shield/envelope-handback/seed-",
-        "evolution",
-        "abl",
-    ),
-    (
-        "ablation: envelope, ranked by shielded return",
-        "shield/envelope-shielded-fitness/seed-",
-        "evolution",
-        "abl",
-    ),
-    ("ablation: envelope at 50 % (90 % tilt)", "shield/envelope-wide/seed-", "evolution", "abl"),
+    (label, f"{prefix}/seed-", "step2" if prefix.startswith("step2/") else "evolution", group)
+    for prefix, group, label in (
+        [cell.strip() for cell in line.split("|")] for line in LEARNER_TABLE.strip().splitlines()
+    )
 ]
 
 
@@ -222,24 +222,16 @@ if missing:
         va="bottom",
         wrap=True,
     )
-png = io.BytesIO()
-fig.savefig(png, format="png", dpi=120, metadata={"Software": None})
-storage.atomic_write_bytes(ctx.out_dir / "fig12_safety.png", png.getvalue())
-plt.close(fig)
-
-# %%
-storage.atomic_write_json(
-    ctx.out_dir / "fig12_safety.manifest.json",
-    ctx.manifest(
-        config={n: ctx[n].config for n in used},
-        seeds={n: ctx[n].seed for n in used},
-        units=used,
-        extra={
-            "figure": "Figure 12 (ours, beyond the paper): crashes vs final return",
-            "mdp": MDP,
-            "missing": missing,
-            "interval": "95 % percentile bootstrap of the mean over seeds, 2000 resamples",
-        },
+figures.finish(
+    ctx.out_dir,
+    "fig12_safety",
+    figures.units_manifest(
+        ctx,
+        used,
+        figure="Figure 12 (ours, beyond the paper): crashes vs final return",
+        mdp=MDP,
+        missing=missing,
+        interval="95 % percentile bootstrap of the mean over seeds, 2000 resamples",
     ),
+    fig=fig,
 )
-print(f"fig12: {len(used)} units → {ctx.out_dir / 'fig12_safety.png'}")

@@ -19,12 +19,13 @@
 # −85 130.11; "it performs a robust policy without crashing the helicopter".
 #
 # **Here:** 2009 training MDP 1 with gusts; step 1 with the documented defaults
-# (`pisrl.algorithm.fig3_imitation.Step1Config`: θ from `replication/step1_theta.py`, μ = 50 000, φ = 10, a
-# budget of 100 imitation episodes). The teacher, the case-base policy (known state → the nearest
-# case's action, unknown state → the teacher) and the **pure case-base ablation** (always the
-# nearest case, no fallback) fly the *same* 100 seeded episodes (the same gust normals), so the
-# differences are the policies'. Reported: means with 95 % percentile-bootstrap intervals over the
-# 100 episodes, crashes, the fraction of steps on which the teacher acted, and the case-base size.
+# (`pisrl.algorithm.fig3_imitation.Step1Config`: θ from `replication/procedures/step1_theta.py`,
+# μ = 50 000, φ = 10, a budget of 100 imitation episodes). The teacher, the case-base policy (known
+# state → the nearest case's action, unknown state → the teacher) and the **pure case-base
+# ablation** (always the nearest case, no fallback) fly the *same* 100 seeded episodes (the same
+# gust normals), so the differences are the policies'. Reported: means with 95 %
+# percentile-bootstrap intervals over the 100 episodes, crashes, the fraction of steps on which the
+# teacher acted, and the case-base size.
 #
 # Panel (a) is the paper's figure; panel (b) is the ablation, which shows what the teacher
 # fallback (the safety function) buys.
@@ -32,13 +33,16 @@
 # %%
 from __future__ import annotations
 
-import _step1
 import numpy as np
 
 from pisrl.algorithm import fig3_imitation as imitation
-from pisrl.experiments import stats, storage
+from pisrl.experiments import figures, stats, storage
 
-run = _step1.locate()  # by hand with no plan index: computes replicate 0 first
+#: The paper's Fig. 7 numbers (100 episodes each).
+PAPER_BASELINE = -78035.93
+PAPER_CASE_BASE = -85130.11
+
+run = figures.step1_results()  # by hand with no plan index: computes replicate 0 first
 saved = imitation.load_run(run.folder)  # everything below reads saved results only
 ev = saved["evaluation"]
 result = saved["result"]
@@ -49,7 +53,7 @@ theta = result["config"]["theta"]
 # ## Numbers
 
 # %%
-rng = np.random.default_rng(_step1.BOOTSTRAP_SEED)
+rng = np.random.default_rng(figures.BOOTSTRAP_SEED)
 names = {"teacher": "baseline (teacher)", "case_base": "case base", "pure": "pure case base"}
 summary = {}
 for policy in imitation.EVAL_POLICIES:
@@ -67,7 +71,7 @@ for policy in imitation.EVAL_POLICIES:
     }
 teacher, cb, pure = (summary[p] for p in imitation.EVAL_POLICIES)
 gap = 100 * (cb["mean"] - teacher["mean"]) / abs(teacher["mean"])
-paper_gap = 100 * (_step1.PAPER_CASE_BASE - _step1.PAPER_BASELINE) / abs(_step1.PAPER_BASELINE)
+paper_gap = 100 * (PAPER_CASE_BASE - PAPER_BASELINE) / abs(PAPER_BASELINE)
 diff = ev["case_base_returns"] - ev["teacher_returns"]
 paired = stats.summarize(diff, rng)
 print(
@@ -79,10 +83,7 @@ for p, s in summary.items():
         f"{names[p]:22} {s['mean']:12.1f} [{s['ci95'][0]:11.1f}, {s['ci95'][1]:11.1f}] "
         f"{s['crashes']:8d} {100 * s['teacher_fraction']:12.2f}%"
     )
-print(
-    f"paper: baseline {_step1.PAPER_BASELINE}, case base {_step1.PAPER_CASE_BASE} "
-    f"({paper_gap:.1f} %)"
-)
+print(f"paper: baseline {PAPER_BASELINE}, case base {PAPER_CASE_BASE} ({paper_gap:.1f} %)")
 print(
     f"case base − teacher, paired over the same episodes: {paired.mean:.1f} "
     f"[{paired.ci_low:.1f}, {paired.ci_high:.1f}] ({gap:.2f} % of the teacher's mean)"
@@ -163,7 +164,7 @@ for p in imitation.EVAL_POLICIES:
     columns[f"{p}_crashed"] = ev[f"{p}_crashed"]
     columns[f"{p}_steps"] = ev[f"{p}_steps"]
     columns[f"{p}_teacher_fraction"] = ev[f"{p}_teacher_fraction"]
-storage.atomic_write_text(stem.with_suffix(".csv"), _step1.csv_text(columns))
+storage.atomic_write_text(stem.with_suffix(".csv"), figures.csv_text(columns))
 storage.atomic_write_npz(stem.with_suffix(".npz"), {k: np.asarray(v) for k, v in columns.items()})
 
 # %% [markdown]
@@ -187,10 +188,8 @@ ax.plot(
 for s, color in ((teacher, "tab:blue"), (cb, "tab:green")):
     ax.axhspan(*s["ci95"], color=color, alpha=0.2)
     ax.axhline(s["mean"], color=color, lw=1.5)
-ax.axhline(_step1.PAPER_BASELINE, color="tab:blue", ls="--", lw=0.8, label="paper: baseline mean")
-ax.axhline(
-    _step1.PAPER_CASE_BASE, color="tab:green", ls="--", lw=0.8, label="paper: case base mean"
-)
+ax.axhline(PAPER_BASELINE, color="tab:blue", ls="--", lw=0.8, label="paper: baseline mean")
+ax.axhline(PAPER_CASE_BASE, color="tab:green", ls="--", lw=0.8, label="paper: case base mean")
 ax.set(
     xlabel="episode",
     ylabel="total reward per episode",
@@ -210,25 +209,17 @@ bx.set(
     title="(b) ablation: the case base without the teacher fallback",
 )
 bx.legend(fontsize=8)
-_step1.save_png(fig, stem.with_suffix(".png"))
-plt.close(fig)
-
-storage.atomic_write_json(
-    stem.with_suffix(".json"),
-    run.manifest(
-        extra={
-            "figure": "7",
-            "summary": summary,
-            "paired_difference_case_base_minus_teacher": paired._asdict(),
-            "gap_percent": gap,
-            "case_base_size": n_cases,
-            "theta": theta,
-            "paper": {"baseline": _step1.PAPER_BASELINE, "case_base": _step1.PAPER_CASE_BASE},
-            "verdict": verdict,
-            "baseline_unit": baseline_unit,
-            "replicates": replicates,
-            "files": [f"{stem.name}.png", f"{stem.name}.csv", f"{stem.name}.npz"],
-        },
-    ),
+run.finish(
+    stem.name,
+    fig,
+    figure="7",
+    summary=summary,
+    paired_difference_case_base_minus_teacher=paired._asdict(),
+    gap_percent=gap,
+    case_base_size=n_cases,
+    theta=theta,
+    paper={"baseline": PAPER_BASELINE, "case_base": PAPER_CASE_BASE},
+    verdict=verdict,
+    baseline_unit=baseline_unit,
+    replicates=replicates,
 )
-print(f"wrote {stem}.png/.csv/.npz/.json")
