@@ -125,7 +125,7 @@ class ShieldConfig(ev.EvolutionConfig):
     """envelope: fraction of the 30° tilt limit (rotation angle from level, 2·acos|q_w|)"""
     theta: float = 0.141
     """safety: θ of the safety function on the raw observations (step 1's θ,
-    :data:`pisrl.algorithm.fig3_imitation.THETA`)"""
+    :data:`pisrl.experiments.step1.THETA`)"""
     add_radius: float = 0.5
     """safety: a visited state of an accepted episode is added at distance ≥ add_radius·θ"""
     seed_episodes: int = 10
@@ -176,7 +176,7 @@ class ShieldConfig(ev.EvolutionConfig):
 #: selection sees the real return — because with the crash-charged fitness the safety function
 #: takes over within the first ~2–60 steps of every candidate episode (a pilot: every one of 50
 #: episodes taken over, the teacher flying 99.9 % of the steps), which leaves selection nothing
-#: to rank; "safety-crash" is that configuration. Measured (``replication/fig12_safety.py``):
+#: to rank; "safety-crash" is that configuration. Measured (``replication/beyond/fig12_safety.py``):
 #: neither gives a controller that can fly alone; the envelope does.
 VARIANTS = {
     "envelope": ShieldConfig(),

@@ -141,7 +141,6 @@ class Step1Results:
             extra={**extra, "profile": self.profile, "source": "standalone"},
         )
 
-
     def finish(self, name: str, fig, **extra) -> Path:
         """:func:`finish` of figure ``name`` drawn from these runs (``extra`` in its manifest)."""
         return finish(self.out_dir, name, self.manifest(extra=extra), fig=fig)
@@ -150,10 +149,9 @@ class Step1Results:
 def _standalone(profile: str) -> Step1Results:
     """Replicate 0 of step 1, computed here when no plan index exists (by hand only): the same
     configuration and seed as the pipeline's unit, into ``.pisrl-cache/step1-standalone/``."""
-    from pisrl.algorithm import fig3_imitation as imitation
-    from pisrl.experiments import replicate
+    from pisrl.experiments import replicate, step1
 
-    config = imitation.Step1Config(**replicate.PROFILES[profile].step1)
+    config = step1.Step1Config(**replicate.PROFILES[profile].step1)
     seed = pipeline.unit_seed(pipeline.DEFAULT_ROOT_SEED, FIRST_STEP1)
     folder = Path(".pisrl-cache") / "step1-standalone" / f"{profile}-{seed}"
     timing_path = folder / "timing.json"
@@ -165,7 +163,7 @@ def _standalone(profile: str) -> Step1Results:
             flush=True,
         )
         t0 = time.perf_counter()
-        imitation.run(config, seed, folder)
+        step1.run(config, seed, folder)
         storage.atomic_write_json(timing_path, {"wall_time_s": time.perf_counter() - t0})
     out_dir = Path(os.environ.get(pipeline.ENV_OUT, "paper_figures"))
     out_dir.mkdir(parents=True, exist_ok=True)

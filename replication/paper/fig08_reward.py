@@ -33,11 +33,10 @@ from __future__ import annotations
 import numpy as np
 from scipy.stats import spearmanr
 
-from pisrl.algorithm import fig3_imitation as imitation
-from pisrl.experiments import figures, storage
+from pisrl.experiments import figures, step1, storage
 
 run = figures.step1_results()
-saved = imitation.load_run(run.folder)
+saved = step1.load_run(run.folder)
 cr = saved["case_rewards"]
 theta = saved["result"]["config"]["theta"]
 states, count, reward_sum = cr["states"], cr["count"], cr["reward_sum"]

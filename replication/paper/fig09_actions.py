@@ -32,11 +32,10 @@ from __future__ import annotations
 import numpy as np
 from scipy import stats as sps
 
-from pisrl.algorithm import fig3_imitation as imitation
-from pisrl.experiments import figures, storage
+from pisrl.experiments import figures, step1, storage
 
 run = figures.step1_results()
-saved = imitation.load_run(run.folder)
+saved = step1.load_run(run.folder)
 actions = saved["case_rewards"]["actions"]
 theta = saved["result"]["config"]["theta"]
 labels = ["a1 aileron", "a2 elevator", "a3 rudder", "a4 collective"]

@@ -7,9 +7,8 @@
 # behind them) and `step2_parameters.manifest.json` in the output folder (`$PISRL_OUT`, by hand
 # `paper_figures/`). A saved result of the same configuration and seed is not recomputed.
 #
-# * **θ** — step 1's (`pisrl.algorithm.fig3_imitation.THETA`): step 2 explores inside the
-#   region step 1 made known; the step-1 case base is
-#   `pisrl.algorithm.fig3_imitation.Step1Config()`'s.
+# * **θ** — step 1's (`pisrl.experiments.step1.THETA`): step 2 explores inside the region step 1
+#   made known; the step-1 case base is `pisrl.experiments.step1.Step1Config()`'s.
 # * **M** (`mc_episodes`) = 10 — Fig. 5's values get a standard error of sd/√10; 1 % of the
 #   budget.
 # * **σ** (D8) = κ·sd_i, sd_i the spread of action dimension i in the step-1 case base (Fig. 9):
@@ -46,21 +45,21 @@ import numpy as np
 from pisrl.algorithm import fig3_imitation as imitation
 from pisrl.algorithm import fig5_montecarlo as montecarlo
 from pisrl.algorithm import fig6_improvement as improvement
-from pisrl.experiments import figures, pipeline, storage
+from pisrl.experiments import figures, pipeline, step1, step2, storage
 from pisrl.sim.helicopter import EPISODE_STEPS
 
 NAME = "step2_parameters"
 PROFILE = os.environ.get(pipeline.ENV_PROFILE, "paper")
 SMOKE = PROFILE == "smoke"  # toy sizes: the procedure runs, its numbers mean nothing
-#: Step 1's θ: `pisrl.algorithm.fig3_imitation.THETA` (the rule of
+#: Step 1's θ: `pisrl.experiments.step1.THETA` (the rule of
 #: `replication/procedures/step1_theta.py`).
-STEP1_THETA = imitation.THETA
+STEP1_THETA = step1.THETA
 MC_EPISODES = 2 if SMOKE else 10
 #: κ grid, capped at 1: Eq. 2's noise is "small", never more than the actions' own spread.
 KAPPAS = (0.25, 1.0) if SMOKE else (0.125, 0.25, 0.5, 1.0)
 PROBE_EPISODES = 2 if SMOKE else 10
 #: step 1's defaults (a shorter imitation budget at toy size)
-STEP1 = imitation.Step1Config(max_episodes=2) if SMOKE else imitation.Step1Config()
+STEP1 = step1.Step1Config(max_episodes=2) if SMOKE else step1.Step1Config()
 #: gust sequences × exploration draws of the return-spread diagnostic
 SPREAD = (2, 2) if SMOKE else (8, 4)
 
@@ -100,15 +99,15 @@ evidence: dict = {"seed": args.seed}
 # ## Step 1's case base (Fig. 3), the starting point
 
 # %%
-step1 = imitation.imitate(STEP1.imitation(), rng_step1)  # step 1's defaults
-cb1 = step1.case_base
+step1_result = imitation.imitate(STEP1.imitation(), rng_step1)  # step 1's defaults
+cb1 = step1_result.case_base
 sd = cb1.actions.std(axis=0)
-print(f"step 1: θ = {STEP1_THETA}, {len(cb1)} cases after {step1.episodes} episodes")
+print(f"step 1: θ = {STEP1_THETA}, {len(cb1)} cases after {step1_result.episodes} episodes")
 print("action sd per dimension (aileron, elevator, rudder, collective):", np.round(sd, 5))
 evidence["step1"] = {
     "config": STEP1.to_dict(),
     "cases": len(cb1),
-    "episodes": step1.episodes,
+    "episodes": step1_result.episodes,
 }
 evidence["action_sd"] = sd
 
@@ -144,8 +143,8 @@ buffers = improvement.EpisodeBuffers()
 gusts = rng_probe.standard_normal((PROBE_EPISODES, EPISODE_STEPS, 6))
 explore = rng_probe.standard_normal((PROBE_EPISODES, EPISODE_STEPS, 4))
 for kappa in KAPPAS:
-    for noise in improvement.NOISE_MODES:
-        cfg = improvement.ImprovementConfig(
+    for noise in step2.NOISE_MODES:
+        cfg = step2.ImprovementConfig(
             theta=STEP1_THETA, sigma=tuple(kappa * sd), Theta=0.0, noise=noise
         )
         rets, crashes = [], 0
@@ -199,8 +198,8 @@ G, X = SPREAD
 g_all = rng_probe.standard_normal((G, EPISODE_STEPS, 6))
 x_all = rng_probe.standard_normal((X, EPISODE_STEPS, 4))
 spread = {}
-for noise in improvement.NOISE_MODES:
-    cfg = improvement.ImprovementConfig(theta=STEP1_THETA, sigma=tuple(sigma), noise=noise)
+for noise in step2.NOISE_MODES:
+    cfg = step2.ImprovementConfig(theta=STEP1_THETA, sigma=tuple(sigma), noise=noise)
     R = np.array(
         [
             [
