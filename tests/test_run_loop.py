@@ -49,7 +49,7 @@ PINNED = {
     },
     "shield-safety": {
         "best.npz": "ac03c0093cad0b40",
-        "cases.npz": "19704d074ae88a0e",
+        "cases.npz": "99ad83fc8a6672fa",  # the case-base format tag "pisrl.casebase"
         "curve.npz": "6172e5f3bd96c673",
         "result.json": "4dcf5b0fb623cc25",
     },
