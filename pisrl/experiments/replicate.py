@@ -94,6 +94,9 @@ class Profile:
 
 
 ALL_MDPS = tuple(f"{y}-{i}" for y in (2009, 2008) for i in range(10))
+#: What both profiles share: the baseline on every training MDP, two curves per method in Fig. 10,
+#: one replicate per other MDP in the all-MDP table.
+_EVERY_PROFILE = {"baseline_mdps": ALL_MDPS, "curve_runs": 2, "mdp_seeds": 1}
 
 PROFILES = {
     "paper": Profile(
@@ -102,32 +105,28 @@ PROFILES = {
         "10 seeds per learner but 4 for PI-SRL's step 2 (the first 2 drawn in Fig. 10), 2 per "
         "ablation and 1 per other MDP: what fits in well under an hour on two cores",
         eval_episodes=100,
-        baseline_mdps=ALL_MDPS,
         seeds=10,
-        curve_runs=2,
         budget_steps=6_000_000,
         step2_seeds=4,
         ablation_seeds=2,
-        mdp_seeds=1,
         step1={"eval_episodes": 100},
         step2={"budget_steps": 6_000_000, "eval_episodes": 100},
         evolution={"budget_steps": 6_000_000, "eval_episodes": 100, "final_episodes": 100},
+        **_EVERY_PROFILE,
     ),
     "smoke": Profile(
         name="smoke",
         description="every figure and the table at toy size, for CI (under two minutes on two "
         "cores); its numbers mean nothing",
         eval_episodes=4,
-        baseline_mdps=ALL_MDPS,
         seeds=2,
-        curve_runs=2,
         budget_steps=36_000,
         ablation_seeds=1,
-        mdp_seeds=1,
         step1={"eval_episodes": 2, "max_episodes": 2},
         step2={"budget_steps": 36_000, "mc_episodes": 2, "eval_episodes": 2, "checkpoint_every": 2},
         evolution={"budget_steps": 36_000, "eval_episodes": 2, "final_episodes": 2},
         default_out="figures-smoke",  # relative to the cache folder
+        **_EVERY_PROFILE,
     ),
 }
 
