@@ -1,4 +1,4 @@
-"""The shielded learner (issue 7, beyond the paper): its safety and selection properties."""
+"""The shielded learner (beyond the paper): its safety and selection properties."""
 
 from __future__ import annotations
 

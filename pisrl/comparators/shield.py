@@ -111,7 +111,7 @@ class ShieldConfig(ev.EvolutionConfig):
     started at the teacher) and the shield's (validated on construction)."""
 
     start: str = "teacher"
-    """the shielded learner starts at the teacher's weights (issue 7); "random" is accepted"""
+    """the shielded learner starts at the teacher's weights; "random" is accepted"""
     shield: str = "envelope"
     """"envelope" (fractions of the crash limits) or "safety" (the paper's distance test)"""
     velocity: float = 0.3
@@ -601,68 +601,3 @@ def plan_units(
                 evo,
             )
     return units
-
-
-def main(argv=None) -> int:
-    """``python -m pisrl.comparators.shield [--jobs 2] [--root-seed 2012] [--only PREFIX …]``:
-    compute the units of :func:`plan_units` into ``.pisrl-cache`` (most wanted first) and write
-    the index ``runs/issue7-<root seed>.json``, which also lists the units of the ``paper`` and
-    ``fig10-paper`` indexes found there (step 2, evolution), for Figure 12 to read."""
-    import argparse
-
-    from pisrl.experiments import pipeline
-
-    ap = argparse.ArgumentParser(
-        prog="python -m pisrl.comparators.shield", description=main.__doc__
-    )
-    ap.add_argument("--jobs", type=int, default=2)
-    ap.add_argument("--root-seed", type=int, default=2012)
-    ap.add_argument("--cache", default=".pisrl-cache")
-    ap.add_argument("--only", nargs="*", default=None, help="unit-name prefixes, in this order")
-    args = ap.parse_args(argv)
-    plan = pipeline.Plan(plan_units(args.root_seed), args.cache)
-    groups = args.only or ["shield/envelope/seed-", "shield/safety/seed-", "evolution/", "shield/"]
-    done: set[str] = set()
-    executor = pipeline.LocalExecutor(args.jobs)
-    try:
-        for prefix in groups:
-            names = [n for n in plan.units if n.startswith(prefix) and n not in done]
-            done.update(names)
-            report = pipeline.execute(plan, names, executor)
-            print(
-                f"{prefix}: computed {len(report.computed)}, cached {len(report.cached)}, "
-                f"failed {len(report.failed)} {report.failed or ''}",
-                flush=True,
-            )
-            _write_index(plan, args.root_seed)
-    finally:
-        executor.close()
-    return 0
-
-
-def _write_index(plan, root_seed: int) -> Path:
-    """The plan's index plus the units of the other indexes of the cache (complete ones first)."""
-    from pisrl.experiments import pipeline
-
-    index = plan.index(profile="issue7", root_seed=root_seed)
-    for other in ("paper", "fig10-paper", "issue4"):
-        path = plan.cache / "runs" / f"{other}-{root_seed}.json"
-        if not path.exists():
-            continue
-        extra = storage.read_json(path)
-        for name in extra.get("order", sorted(extra["units"])):
-            u = extra["units"][name]
-            if name not in index["units"]:
-                index["order"].append(name)
-            elif not pipeline.is_complete(plan.cache / u["dir"], u["key"]) or (
-                pipeline.is_complete(
-                    plan.cache / index["units"][name]["dir"], index["units"][name]["key"]
-                )
-            ):
-                continue  # a complete unit is never replaced by an incomplete one
-            index["units"][name] = u
-    return storage.atomic_write_json(plan.cache / "runs" / f"issue7-{root_seed}.json", index)
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

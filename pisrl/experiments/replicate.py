@@ -70,7 +70,7 @@ class Profile:
     budget_steps: int
     """simulator steps of every learning run (the competition's 6 000 000)"""
     step1: dict = field(default_factory=dict)
-    """overrides of :class:`pisrl.experiments.step1.Step1Config` (issue 3's defaults otherwise)"""
+    """overrides of :class:`pisrl.experiments.step1.Step1Config` (its defaults otherwise)"""
     step2: dict = field(default_factory=dict)
     """overrides of :class:`pisrl.experiments.step2.ImprovementConfig` shared by every variant"""
     step2_variants: tuple[str, ...] = ("literal", "variant", "literal-nosafety", "variant-nosafety")
@@ -176,7 +176,7 @@ def compute_baseline(config: dict, seed: int, out_dir: Path, inputs: dict, progr
 
 
 def compute_step1(config: dict, seed: int, out_dir: Path, inputs: dict, progress) -> None:
-    """Step 1 (Fig. 3) and its evaluations: :func:`pisrl.experiments.step1.run` (issue 3)."""
+    """Step 1 (Fig. 3) and its evaluations: :func:`pisrl.experiments.step1.run`."""
 
     from pisrl.experiments import step1
 
@@ -184,7 +184,7 @@ def compute_step1(config: dict, seed: int, out_dir: Path, inputs: dict, progress
 
 
 def compute_evolution(config: dict, seed: int, out_dir: Path, inputs: dict, progress) -> None:
-    """Fig. 10's comparator: one run of :func:`pisrl.comparators.evolution.run` (issue 6)."""
+    """Fig. 10's comparator: one run of :func:`pisrl.comparators.evolution.run`."""
     from pisrl.comparators import evolution
 
     evolution.run(evolution.EvolutionConfig.from_dict(config), seed, out_dir, progress=progress)
@@ -266,7 +266,7 @@ def plan_units(profile: Profile, root_seed: int) -> list[Unit]:
                         root_seed,
                         inputs=(f"step1/seed-{r}",) if has_step1 else (),
                         cost=base.budget_steps + eval_cost,
-                        # every variant of replicate r flies the same gusts (issue 4's CRN)
+                        # every variant of replicate r flies the same gusts (common random numbers)
                         seed_name=f"step2/seed-{r}",
                     )
                 )

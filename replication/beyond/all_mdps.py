@@ -14,7 +14,7 @@
 # (unshielded) and evolution under the envelope shield (`pisrl.comparators.shield`, defaults):
 # crashes during the 6 000 000 learning steps and the return of the best controller flying alone
 # over 100 fresh episodes, mean over seeds with the 95 % percentile bootstrap interval (n is given:
-# MDP 1 has ten seeds, the others fewer, see `python -m pisrl.comparators.shield`). The two
+# MDP 1 has ten seeds, the others fewer, see `pisrl.comparators.shield.plan_units`). The two
 # evolutionary learners of a replicate share their seed (common random numbers). PI-SRL is not in
 # the table: its step 1 and step 2 exist as units for MDP 1 only. The 2008 MDPs (constant wind) are
 # added as rows when their units exist (fewer seeds: they were cheap, not planned for ten).

@@ -17,7 +17,7 @@
 #
 # * **teacher** — the baseline; it does not learn (0 crashes by definition), its return is the
 #   100-episode evaluation flown beside every evolutionary run;
-# * **PI-SRL** (`step2/<variant>/seed-<r>`, issue 4): crashes of the 6 000 000 learning steps;
+# * **PI-SRL** (`step2/<variant>/seed-<r>`): crashes of the 6 000 000 learning steps;
 #   return: the greedy case-base policy over 100 fresh episodes (it still hands unknown states to
 #   the teacher, except in the `-nosafety` variants);
 # * **evolution** from scratch and from the teacher (`evolution/<start>/seed-<r>`) and

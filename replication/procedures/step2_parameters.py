@@ -1,5 +1,5 @@
 # %% [markdown]
-# # Step 2's parameters, chosen by a documented procedure (issue 4)
+# # Step 2's parameters, chosen by a documented procedure
 #
 # The paper gives none of σ, Θ, γ, α, μ, φ. Each is chosen here from a measurement of the
 # step-1 case base and of the simulator, never from the paper's figures; the script prints its
