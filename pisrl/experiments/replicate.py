@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import dataclasses
 import fnmatch
 import importlib
 import importlib.util
@@ -94,40 +95,36 @@ class Profile:
 
 
 ALL_MDPS = tuple(f"{y}-{i}" for y in (2009, 2008) for i in range(10))
-#: What both profiles share: the baseline on every training MDP, two curves per method in Fig. 10,
-#: one replicate per other MDP in the all-MDP table.
+#: What every profile shares: the baseline on every training MDP, two curves per method in
+#: Fig. 10, one replicate per other MDP in the all-MDP table.
 _EVERY_PROFILE = {"baseline_mdps": ALL_MDPS, "curve_runs": 2, "mdp_seeds": 1}
 
+_PAPER = Profile(
+    name="paper",
+    description="the paper's scale: 100-episode evaluations, 6 000 000-step learning runs, "
+    "10 seeds per learner but 4 for PI-SRL's step 2 (the first 2 drawn in Fig. 10), 2 per "
+    "ablation and 1 per other MDP: what fits in well under an hour on two cores",
+    eval_episodes=100,
+    seeds=10,
+    budget_steps=6_000_000,
+    step2_seeds=4,
+    ablation_seeds=2,
+    step1={"eval_episodes": 100},
+    step2={"budget_steps": 6_000_000, "eval_episodes": 100},
+    evolution={"budget_steps": 6_000_000, "eval_episodes": 100, "final_episodes": 100},
+    **_EVERY_PROFILE,
+)
+
 PROFILES = {
-    "paper": Profile(
-        name="paper",
-        description="the paper's scale: 100-episode evaluations, 6 000 000-step learning runs, "
-        "10 seeds per learner but 4 for PI-SRL's step 2 (the first 2 drawn in Fig. 10), 2 per "
-        "ablation and 1 per other MDP: what fits in well under an hour on two cores",
-        eval_episodes=100,
-        seeds=10,
-        budget_steps=6_000_000,
-        step2_seeds=4,
-        ablation_seeds=2,
-        step1={"eval_episodes": 100},
-        step2={"budget_steps": 6_000_000, "eval_episodes": 100},
-        evolution={"budget_steps": 6_000_000, "eval_episodes": 100, "final_episodes": 100},
-        **_EVERY_PROFILE,
-    ),
-    "quick": Profile(
+    "paper": _PAPER,
+    "quick": dataclasses.replace(
+        _PAPER,
         name="quick",
         description="the paper profile's figures and budgets with 3 seeds per learner, 1 per "
         "ablation and per other MDP: a first look in a few minutes on two cores",
-        eval_episodes=100,
-        baseline_mdps=ALL_MDPS,
         seeds=3,
-        curve_runs=2,
-        budget_steps=6_000_000,
+        step2_seeds=None,
         ablation_seeds=1,
-        mdp_seeds=1,
-        step1={"eval_episodes": 100},
-        step2={"budget_steps": 6_000_000, "eval_episodes": 100},
-        evolution={"budget_steps": 6_000_000, "eval_episodes": 100, "final_episodes": 100},
         default_out="figures-quick",  # relative to the cache folder
     ),
     "smoke": Profile(

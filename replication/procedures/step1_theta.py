@@ -113,12 +113,20 @@ def compute() -> dict:
 
 
 def load_or_compute() -> dict:
-    path = STEM.with_suffix(".npz")
-    if path.exists() and MANIFEST.exists():
-        saved = storage.read_json(MANIFEST)
+    """The saved sweep of this configuration and seed, from the output folder or, for another
+    profile at the paper's size, from ``paper_figures/`` (copied into the output folder); else
+    :func:`compute`."""
+    for folder in dict.fromkeys([OUT, Path("paper_figures")]):
+        path, manifest = folder / f"{NAME}.npz", folder / f"{NAME}{figures.MANIFEST}"
+        if not (path.exists() and manifest.exists()):
+            continue
+        saved = storage.read_json(manifest)
         if saved.get("config") == storage.to_jsonable(CONFIG) and saved["seeds"]["root"] == SEED:
             arrays = storage.load_npz(path, what="θ-selection result")
             if "sweep_deleted" in arrays:  # written by this version of the script
+                if folder != OUT:
+                    storage.atomic_write_npz(STEM.with_suffix(".npz"), arrays)
+                    storage.atomic_write_json(MANIFEST, saved)
                 return arrays
     return compute()
 

@@ -76,7 +76,6 @@ parser.add_argument(
 )
 args = parser.parse_args([] if "ipykernel" in sys.modules else None)
 CONFIG = {
-    "profile": PROFILE,
     "theta": STEP1_THETA,
     "mc_episodes": MC_EPISODES,
     "kappas": KAPPAS,
@@ -84,10 +83,18 @@ CONFIG = {
     "step1": STEP1.to_dict(),
     "spread": SPREAD,
 }
-MANIFEST = args.out / f"{NAME}{figures.MANIFEST}"
-if MANIFEST.exists() and (args.out / f"{NAME}.json").exists():
-    saved = storage.read_json(MANIFEST)
+# A result saved for this configuration and seed (in the output folder or, for another profile
+# at the paper's size, in paper_figures/, then copied) is not measured again.
+for folder in dict.fromkeys([args.out, Path("paper_figures")]):
+    manifest, data = folder / f"{NAME}{figures.MANIFEST}", folder / f"{NAME}.json"
+    if not (manifest.exists() and data.exists()):
+        continue
+    saved = storage.read_json(manifest)
     if saved.get("config") == storage.to_jsonable(CONFIG) and saved.get("seeds") == [args.seed]:
+        if folder != args.out:
+            args.out.mkdir(parents=True, exist_ok=True)
+            storage.atomic_write_json(args.out / data.name, storage.read_json(data))
+            storage.atomic_write_json(args.out / manifest.name, saved)
         print(f"{NAME}: saved for this configuration and seed:", saved.get("chosen"))
         raise SystemExit(0)
 t0 = time.perf_counter()
