@@ -3,9 +3,9 @@
 PI-SRL's idea — the safe teacher acts wherever the learner is outside what it knows — is not
 tied to a case base. Here it is put around the evolutionary learner of
 :mod:`pisrl.comparators.evolution` (separable CMA-ES, started at the teacher's weights, the same
-budget, seeding, run loop and files): every candidate flies its real episode under a
-**shield**, and the teacher takes over when the state leaves a safe region.
-This is the project's own contribution, not the paper's.
+budget, seeding, run loop and files): every candidate flies its real episode under a **shield**,
+and the teacher takes over when the state leaves a safe region. This is the project's own
+contribution, not the paper's.
 
 One candidate episode (:func:`shielded_episode`)
 ------------------------------------------------
@@ -17,25 +17,25 @@ At every step t, before acting, the shield tests the state s_t:
 
 Shields (``ShieldConfig.shield``):
 
-* ``"envelope"`` — fractions of the crash limits of helicopter.md §7, per state group, on the same
-  quantities as the crash test: outside when any world velocity |v_i| > ``velocity``·5 m/s, any
-  horizontal world position |p_N|, |p_E| > ``position``·20 m (|p_D| too under ``full_altitude``),
-  any body rate |ω_i| > ``rate``·4π rad/s (the competition's 2·3.1415·2), or the tilt — the
-  rotation angle 2·acos|q_w| from level — > ``attitude``·30° (the crash limit |q_w| < cos 15°).
-  The teacher itself, over five gusty episodes of MDP 1, reached 0.35 (velocity, in its first
-  seconds), 0.19 (position), 0.013 (rates) and 0.61 (tilt: it leans into the crosswind) of these
-  limits, 0.09/0.19/0.004/0.52 at its 99th percentile: the defaults (0.3, 0.3, 0.12, 0.75, the
-  prototype's) leave room for any teacher-like flight except its rare fastest moments.
+* ``"envelope"`` — fractions of the crash limits of ``docs/simulator.md`` §3, per state group, on
+  the same quantities as the crash test: outside when any world velocity ``|v_i|`` > ``velocity``·5
+  m/s, any horizontal world position ``|p_N|``, ``|p_E|`` > ``position``·20 m (``|p_D|`` too under
+  ``full_altitude``), any body rate ``|ω_i|`` > ``rate``·4π rad/s (the competition's 2·3.1415·2), or
+  the tilt — the rotation angle 2·acos ``|q_w|`` from level — > ``attitude``·30° (the crash limit
+  ``|q_w|`` < cos 15°). The teacher itself, over five gusty episodes of MDP 1, reached 0.35
+  (velocity, in its first seconds), 0.19 (position), 0.013 (rates) and 0.61 (tilt: it leans into the
+  crosswind) of these limits, 0.09/0.19/0.004/0.52 at its 99th percentile: the defaults (0.3, 0.3,
+  0.12, 0.75, the prototype's) leave room for any teacher-like flight except its rare fastest
+  moments.
 * ``"safety"`` — the paper's own safety function (Sec. II): outside when the distance of Eq. 1
   (raw 12 observations) to the nearest state visited by an accepted controller is ≥ θ, with the
   exact nearest neighbour of :mod:`pisrl.algorithm.casebase`. The states are seeded by
   ``seed_episodes`` flights of the teacher, added by Fig. 3's rule (a state at distance ≥ θ is
   added), and grow with every uncrashed learning episode ("accepted": the candidate and, after a
-  takeover, the teacher flew it without a crash): each of its visited states at distance
-  ≥ ``add_radius``·θ is added, in order, until ``max_cases`` (then the set is frozen; nothing
-  is ever deleted). ``add_radius`` < 1 matters: while the candidate acts every state is within
-  θ (else the teacher would act), so with 1 only the teacher's recoveries could widen the known
-  region.
+  takeover, the teacher flew it without a crash): each of its visited states at distance ≥
+  ``add_radius``·θ is added, in order, until ``max_cases`` (then the set is frozen; nothing is ever
+  deleted). ``add_radius`` < 1 matters: while the candidate acts every state is within θ (else the
+  teacher would act), so with 1 only the teacher's recoveries could widen the known region.
 
 **Hand-back** (``handback_steps``): None (the default) — never: after the first takeover the
 teacher flies the rest of the episode. k ≥ 0 — the teacher hands back after the state has been
@@ -50,8 +50,8 @@ real ones of the shielded flight:
 * ``"crash"`` (default): a takeover at step t costs what a crash at that step would cost: the
   candidate's own rewards before t plus the crash penalty −K·(6000 − (t + 1)) of a crash in
   step t. Its unshielded flight with the same gusts is identical before t and pays at least that
-  much afterwards (each step costs at most K = ``helicopter.CRASH_COST`` while |p_D| ≤ 20 m, and a
-  crash later costs less), so a shielded episode is never ranked above the candidate's own flight.
+  much afterwards (each step costs at most K = ``helicopter.CRASH_COST`` while ``|p_D|`` ≤ 20 m, and
+  a crash later costs less), so a shielded episode is never ranked above the candidate's own flight.
 * ``"shielded"``: the real shielded return, the teacher's part included (the prototype's ablation:
   it rewards candidates for handing the helicopter to the teacher).
 

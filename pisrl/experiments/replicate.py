@@ -1,23 +1,22 @@
 """The whole replication from one command: compute every result, draw every figure, write the table.
 
-Usage::
+Usage (``python -m pisrl.experiments.replicate`` followed by)::
 
-    python -m pisrl.experiments.replicate                  # the paper profile → paper_figures/
-    python -m pisrl.experiments.replicate --profile smoke  # tiny budgets, → <cache>/figures-smoke
-    python -m pisrl.experiments.replicate --figures 7,10   # only what Figures 7 and 10 need
-    python -m pisrl.experiments.replicate --only-draw      # redraw from saved results
-    python -m pisrl.experiments.replicate --jobs 2         # worker processes (default: one per CPU)
-    python -m pisrl.experiments.replicate --scheduler tcp://127.0.0.1:8786  # a Dask scheduler
-    python -m pisrl.experiments.replicate --list           # the plan: units, keys, done or not
+    (no option)                         # the paper profile → paper_figures/
+    --profile smoke                     # tiny budgets, → .pisrl-cache/figures-smoke/
+    --figures 7,10                      # only what Figures 7 and 10 need
+    --only-draw                         # redraw from saved results
+    --jobs 2                            # worker processes (default: one per CPU)
+    --scheduler tcp://127.0.0.1:8786    # an existing Dask scheduler
+    --list                              # the plan: units, keys, done or not
 
-Two steps. **Compute**: the plan's units (:mod:`pisrl.experiments.pipeline`) that are missing or
-out of date are run and saved in the cache (``.pisrl-cache/`` or ``--cache``). **Draw**: the
-draw script of every selected figure (:data:`FIGURES`, under ``replication/``) runs as plain
-Python in a subprocess with ``PISRL_RESULTS`` (the plan's index) and ``PISRL_OUT`` (the output
-folder) in its environment, reads the saved results and writes its PNG, data and manifest
-(:mod:`pisrl.experiments.figures`); then :mod:`pisrl.experiments.report` writes
-``REPLICATION.md`` and ``replication.csv``. Run from the repository root (the scripts are found
-in ``./replication``).
+Two steps. **Compute**: the plan's units (:mod:`pisrl.experiments.pipeline`) that are missing or out
+of date are run and saved in the cache (``.pisrl-cache/`` or ``--cache``). **Draw**: the draw script
+of every selected figure (:data:`FIGURES`, under ``replication/``) runs as plain Python in a
+subprocess with ``PISRL_RESULTS`` (the plan's index) and ``PISRL_OUT`` (the output folder) in its
+environment, reads the saved results and writes its PNG, data and manifest
+(:mod:`pisrl.experiments.figures`); then :mod:`pisrl.experiments.report` writes ``REPLICATION.md``
+and ``replication.csv``. Run from the repository root (the scripts are found in ``./replication``).
 
 The plan of a profile is built from the modules that exist: a learner that is not in the package
 yet simply has no units, and the table says so.
@@ -27,7 +26,6 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import dataclasses
 import fnmatch
 import importlib
 import importlib.util
@@ -38,7 +36,7 @@ import tempfile
 import time
 from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -95,36 +93,34 @@ class Profile:
 
 
 ALL_MDPS = tuple(f"{y}-{i}" for y in (2009, 2008) for i in range(10))
-#: What every profile shares: the baseline on every training MDP, two curves per method in
-#: Fig. 10, one replicate per other MDP in the all-MDP table.
-_EVERY_PROFILE = {"baseline_mdps": ALL_MDPS, "curve_runs": 2, "mdp_seeds": 1}
 
-_PAPER = Profile(
+#: The paper's scale.
+PAPER = Profile(
     name="paper",
     description="the paper's scale: 100-episode evaluations, 6 000 000-step learning runs, "
-    "10 seeds per learner but 4 for PI-SRL's step 2 (the first 2 drawn in Fig. 10), 2 per "
-    "ablation and 1 per other MDP: what fits in well under an hour on two cores",
+    "10 seeds per learner (the first 2 drawn in Fig. 10), 5 per ablation and 3 per other MDP",
     eval_episodes=100,
+    baseline_mdps=ALL_MDPS,
     seeds=10,
+    curve_runs=2,
     budget_steps=6_000_000,
-    step2_seeds=4,
-    ablation_seeds=2,
+    ablation_seeds=5,
+    mdp_seeds=3,
     step1={"eval_episodes": 100},
     step2={"budget_steps": 6_000_000, "eval_episodes": 100},
     evolution={"budget_steps": 6_000_000, "eval_episodes": 100, "final_episodes": 100},
-    **_EVERY_PROFILE,
 )
 
 PROFILES = {
-    "paper": _PAPER,
-    "quick": dataclasses.replace(
-        _PAPER,
+    "paper": PAPER,
+    "quick": replace(
+        PAPER,
         name="quick",
         description="the paper profile's figures and budgets with 3 seeds per learner, 1 per "
         "ablation and per other MDP: a first look in a few minutes on two cores",
         seeds=3,
-        step2_seeds=None,
         ablation_seeds=1,
+        mdp_seeds=1,
         default_out="figures-quick",  # relative to the cache folder
     ),
     "smoke": Profile(
@@ -132,14 +128,16 @@ PROFILES = {
         description="every figure and the table at toy size, for CI (under two minutes on two "
         "cores); its numbers mean nothing",
         eval_episodes=4,
+        baseline_mdps=ALL_MDPS,
         seeds=2,
+        curve_runs=2,
         budget_steps=36_000,
         ablation_seeds=1,
+        mdp_seeds=1,
         step1={"eval_episodes": 2, "max_episodes": 2},
         step2={"budget_steps": 36_000, "mc_episodes": 2, "eval_episodes": 2, "checkpoint_every": 2},
         evolution={"budget_steps": 36_000, "eval_episodes": 2, "final_episodes": 2},
         default_out="figures-smoke",  # relative to the cache folder
-        **_EVERY_PROFILE,
     ),
 }
 

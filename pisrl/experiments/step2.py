@@ -92,7 +92,7 @@ class ImprovementConfig:
     mdp: str = "2009-1"
     """The environment (a name for :func:`pisrl.sim.helicopter.as_wind`): the paper's MDP."""
     full_altitude: bool = False
-    """Add |p_D| > 20 m to the crash test: off, as the competition."""
+    """Add ``|p_D| > 20`` m to the crash test: off, as the competition."""
     checkpoint_every: int = 50
     """Learning episodes between checkpoints (about 10 s of work at full speed)."""
     eval_episodes: int = 100
@@ -196,7 +196,7 @@ class ImprovementConfig:
         return cls(**d)
 
 
-#: The named configurations of issue 4 as changes to the defaults (JSON): a unit per name.
+#: The named configurations of step 2 as changes to the defaults (JSON): a unit per name.
 VARIANTS: dict[str, dict] = {
     "literal": {},
     "per_episode": {"noise": "per_episode"},
@@ -472,8 +472,8 @@ def run(
 
 
 def compute(config: dict, seed: int, out_dir: Path, inputs: dict, progress) -> None:
-    """The pipeline's unit (``pisrl.experiments.pipeline.Unit``): :func:`run` from a JSON config, starting
-    from the ``case_base.npz`` of the one input (a step-1 unit), or from step 1 if none."""
+    """The pipeline's unit (``pisrl.experiments.pipeline.Unit``): :func:`run` from a JSON config,
+    starting from the ``case_base.npz`` of the one input (a step-1 unit), or from step 1 if none."""
     if len(inputs) > 1:
         raise ValueError(f"a step-2 unit reads at most one step-1 unit, got {sorted(inputs)}")
     initial = None
@@ -523,7 +523,7 @@ def _summarise(config, initial, cb, curve, mc, counters, eval_rng, wind) -> dict
         "max_total_reward": counters["max_total_reward"],
         "mc_return": mean_interval(mc["mc_returns"]),
         "mc_visited_fraction": float((mc["mc_visits"] > 0).mean()) if len(mc["mc_visits"]) else 0,
-        "mc_value_first_visit_corr": clock,  # issue 4: "the values are a clock"
+        "mc_value_first_visit_corr": clock,  # do the values only count the steps left?
         "return_start": mean_interval(curve["returns"][:k]) if n else None,
         "return_end": mean_interval(curve["returns"][-k:]) if n else None,
         "start_end_window": k,

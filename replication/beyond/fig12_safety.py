@@ -21,16 +21,14 @@
 #   return: the greedy case-base policy over 100 fresh episodes (it still hands unknown states to
 #   the teacher, except in the `-nosafety` variants);
 # * **evolution** from scratch and from the teacher (`evolution/<start>/seed-<r>`) and
-#   **shielded evolution** (`shield/<variant>/seed-<r>`, `pisrl.comparators.shield`): every
-#   crashed learning episode; return: the best candidate flying alone, unshielded, 100 fresh
-#   episodes.
+#   **shielded evolution** (`shield/<variant>/seed-<r>`, `pisrl.comparators.shield`): every crashed
+#   learning episode; return: the best candidate flying alone, unshielded, 100 fresh episodes.
 #
 # The shielded learners share their seeds with `evolution/teacher/seed-<r>` (common random
 # numbers). The script reads saved results only, through the pipeline's index
 # (`python -m pisrl.experiments.replicate` computes them); a learner without results is listed as
-# missing.
-# Writes `fig12_safety.png`, `fig12_safety.csv` (one row per learner), `fig12_safety.npz` (per
-# seed) and `fig12_safety.manifest.json`.
+# missing. Writes `fig12_safety.png`, `fig12_safety.csv` (one row per learner), `fig12_safety.npz`
+# (per seed) and `fig12_safety.manifest.json`.
 
 # %%
 import csv

@@ -194,7 +194,7 @@ alpha = 1.0 / MC_EPISODES
 evidence["visit_rate_quantiles"] = np.quantile(p, [0.1, 0.25, 0.5, 0.75, 0.9])
 
 # %% [markdown]
-# ## Diagnostic: what test (d) sees — gusts or exploration?
+# ## Diagnostic (the reason for D9): what test (d) sees — gusts or exploration?
 #
 # With G gust sequences × X exploration draws (σ as chosen, no updates), the spread of the
 # episode return across exploration draws at fixed gusts (what exploration can show test (d))
