@@ -123,14 +123,13 @@ PROFILES = {
         mdp_seeds=1,
         default_out="figures-quick",  # relative to the cache folder
     ),
-    "smoke": Profile(
+    "smoke": replace(
+        PAPER,
         name="smoke",
         description="every figure and the table at toy size, for CI (under two minutes on two "
         "cores); its numbers mean nothing",
         eval_episodes=4,
-        baseline_mdps=ALL_MDPS,
         seeds=2,
-        curve_runs=2,
         budget_steps=36_000,
         ablation_seeds=1,
         mdp_seeds=1,
