@@ -80,6 +80,7 @@ from typing import NamedTuple
 import numba
 import numpy as np
 
+from pisrl import validation
 from pisrl.experiments import storage
 
 # --------------------------------------------------------------------------------------------
@@ -116,6 +117,12 @@ _STACK = 128  # depth-first stack of the query; the tree's depth is ≈ log2(n /
 
 _I64_MAX = np.iinfo(np.int64).max
 _I64_MIN = np.iinfo(np.int64).min
+
+#: The helicopter's contract: a case's state is the 12 observations, its action the 4 actions
+#: (:mod:`pisrl.sim.helicopter`). Every function that flies a case base checks it
+#: (:func:`check_helicopter_case_base`), and :meth:`CaseBase.load` expects it by default.
+HELICOPTER_STATE_SIZE = 12
+HELICOPTER_ACTION_SIZE = 4
 
 
 class CaseBaseData(NamedTuple):
@@ -728,11 +735,12 @@ class CaseBase:
         min_buffer: int = DEFAULT_MIN_BUFFER,
         buffer_ratio: int = DEFAULT_BUFFER_RATIO,
     ):
-        for name, x in (("n_state", n_state), ("n_action", n_action), ("leaf_size", leaf_size)):
-            if isinstance(x, bool) or not isinstance(x, int | np.integer) or x < 1:
-                raise ValueError(f"{name} must be a positive integer, got {x!r}")
-        if min_buffer < 1 or buffer_ratio < 1:
-            raise ValueError("min_buffer and buffer_ratio must be positive")
+        n_state = validation.integer(n_state, "n_state", 1)
+        n_action = validation.integer(n_action, "n_action", 1)
+        capacity = validation.integer(capacity, "capacity", 0)
+        leaf_size = validation.integer(leaf_size, "leaf_size", 1)
+        min_buffer = validation.integer(min_buffer, "min_buffer", 1)
+        buffer_ratio = validation.integer(buffer_ratio, "buffer_ratio", 1)
         self._data = allocate(
             capacity,
             n_state,
@@ -941,10 +949,26 @@ class CaseBase:
         return storage.atomic_write_bytes(path, self.to_npz_bytes())
 
     @classmethod
-    def load(cls, path: str | os.PathLike, **index_options) -> CaseBase:
+    def load(
+        cls,
+        path: str | os.PathLike,
+        *,
+        n_state: int | None = HELICOPTER_STATE_SIZE,
+        n_action: int | None = HELICOPTER_ACTION_SIZE,
+        **index_options,
+    ) -> CaseBase:
         """Read a case base written by :meth:`save`; ``ValueError`` naming ``path`` if the file is
-        not a case base or is damaged."""
+        not a case base or is damaged.
+
+        By default the file must hold helicopter cases (12-D states, 4-D actions, the contract
+        of every function that flies a case base); ``n_state`` / ``n_action`` expect other sizes,
+        ``None`` accepts any.
+        """
         path = Path(path)
+        if n_state is not None:
+            n_state = validation.integer(n_state, "n_state", 1)
+        if n_action is not None:
+            n_action = validation.integer(n_action, "n_action", 1)
 
         def bad(why: str) -> ValueError:
             return ValueError(f"{path} is not a valid case base: {why}")
@@ -982,6 +1006,12 @@ class CaseBase:
                 raise bad(f"{name} has dtype {arr.dtype} and shape {arr.shape}, inconsistent")
         if actions.shape[1] < 1:
             raise bad("actions need at least one column")
+        if n_state is not None and states.shape[1] != n_state:
+            raise bad(f"states must be {n_state}-dimensional (n_state), got shape {states.shape}")
+        if n_action is not None and actions.shape[1] != n_action:
+            raise bad(
+                f"actions must be {n_action}-dimensional (n_action), got shape {actions.shape}"
+            )
         if not (np.all(np.isfinite(states)) and np.all(np.isfinite(actions))):
             raise bad("states and actions must be finite")
         if not np.all(np.isfinite(values)):
@@ -1006,14 +1036,31 @@ class CaseBase:
     def from_arrays(
         cls, states, actions, values=None, last_used=None, *, capacity: int | None = None, **kw
     ) -> CaseBase:
-        """A case base holding the given cases with ids 0, 1, … in order (for tests and benches)."""
-        states = np.asarray(states, dtype=np.float64)
-        actions = np.asarray(actions, dtype=np.float64)
+        """A case base holding the given cases with ids 0, 1, … in order (for tests and benches).
+
+        ``states`` (n, d) and ``actions`` (n, m) finite, ``values`` (n,) finite (default 0),
+        ``last_used`` (n,) integers (default 0); ``ValueError``/``TypeError`` naming the argument
+        otherwise.
+        """
+        states = validation.array(states, "states", (None, None), what="one row per case")
         n = states.shape[0]
-        values = np.zeros(n) if values is None else np.asarray(values, dtype=np.float64)
-        last_used = (
-            np.zeros(n, dtype=np.int64) if last_used is None else np.asarray(last_used, np.int64)
+        actions = validation.array(actions, "actions", (n, None), what="one row per state")
+        if states.shape[1] < 1 or actions.shape[1] < 1:
+            raise ValueError(
+                f"states and actions need at least one column, got {states.shape}, {actions.shape}"
+            )
+        values = (
+            np.zeros(n)
+            if values is None
+            else validation.array(values, "values", (n,), what="one per state")
         )
+        last_used = (
+            np.zeros(n, dtype=np.int64)
+            if last_used is None
+            else validation.array(last_used, "last_used", (n,), dtype=np.int64)
+        )
+        if capacity is not None:
+            capacity = validation.integer(capacity, "capacity", 0)
         out = cls(states.shape[1], actions.shape[1], capacity=max(n, capacity or 1), **kw)
         d = out._data
         d.states[:n] = states
@@ -1026,3 +1073,112 @@ class CaseBase:
         d.meta[M_NEXT_ID] = n
         rebuild_index(d)
         return out
+
+
+# --------------------------------------------------------------------------------------------
+# The boundary check of every function that flies a case base
+# --------------------------------------------------------------------------------------------
+_FLOAT_CASE_ARRAYS = ("states", "actions", "values", "tree_points")
+_INT_CASE_ARRAYS = (
+    "last_used", "ids", "free", "tree_slot", "tree_id", "tree_pos",
+    "buf_slot", "buf_id", "buf_pos", "work", "lru_slot", "lru_id",
+)  # fmt: skip
+
+
+def check_data(data, name: str = "case_base") -> CaseBaseData:
+    """Check that ``data`` is a consistent :class:`CaseBaseData` before a kernel reads it.
+
+    Every array must be C-contiguous, of its dtype and of the size the others imply (capacity
+    C, state size n, action size m, node count N), the counters in ``meta`` must lie within the
+    arrays, and the slots the index names must exist, so that no compiled operation reads or
+    writes outside them. O(C) and vectorised; ``ValueError`` naming ``name`` otherwise.
+    """
+    if not isinstance(data, CaseBaseData):
+        raise TypeError(
+            f"{name} must be a CaseBase (or its CaseBaseData), got {type(data).__name__}"
+        )
+
+    def bad(why: str) -> ValueError:
+        return ValueError(f"{name} is not a consistent case base: {why}")
+
+    for field in CaseBaseData._fields:
+        arr = getattr(data, field)
+        if not isinstance(arr, np.ndarray) or not arr.flags.c_contiguous:
+            raise bad(f"{field} must be a C-contiguous numpy array")
+        if not arr.flags.writeable:
+            raise bad(f"{field} must be writeable")
+    states, actions = data.states, data.actions
+    if states.ndim != 2 or actions.ndim != 2 or len(actions) != len(states):
+        raise bad(f"states {states.shape} and actions {actions.shape} must be (C, n) and (C, m)")
+    cap, n_state = states.shape
+    nodes = data.node_lo.shape[0] if data.node_lo.ndim == 2 else -1
+    shapes = {
+        "states": (cap, n_state), "actions": (cap, actions.shape[1]), "values": (cap,),
+        "tree_points": (cap, n_state), "node_lo": (nodes, n_state), "node_hi": (nodes, n_state),
+        "node_start": (nodes,), "node_end": (nodes,), "node_left": (nodes,), "meta": (N_META,),
+        "stack_node": (_STACK,), "stack_bound": (_STACK,),
+        **{k: (cap,) for k in _INT_CASE_ARRAYS},
+    }  # fmt: skip
+    floats = set(_FLOAT_CASE_ARRAYS) | {"node_lo", "node_hi", "stack_bound"}
+    for field, shape in shapes.items():
+        arr = getattr(data, field)
+        dtype = np.float64 if field in floats else np.int64
+        if arr.shape != shape or arr.dtype != dtype:
+            raise bad(f"{field} must be a {np.dtype(dtype)} array of shape {shape}, got "
+                      f"{arr.dtype} {arr.shape}")  # fmt: skip
+    if cap < 1 or nodes < 1:
+        raise bad(f"it has no room (capacity {cap}, {nodes} index nodes)")
+    meta = data.meta
+    limits = {
+        M_LIVE: (0, cap), M_HIGH: (0, cap), M_FREE: (0, cap), M_TREE_N: (0, cap),
+        M_TREE_DEAD: (0, cap), M_BUF_N: (0, cap), M_NODES: (0, nodes), M_LEAF: (1, _I64_MAX),
+        M_MIN_BUF: (1, _I64_MAX), M_RATIO: (1, _I64_MAX), M_HINT_SLOT: (-1, cap - 1),
+        M_LRU_HEAD: (0, cap), M_LRU_N: (0, cap), M_NEXT_ID: (0, _I64_MAX),
+    }  # fmt: skip
+    for index, (lo, hi) in limits.items():
+        if not lo <= meta[index] <= hi:
+            raise bad(f"counter meta[{index}] = {meta[index]} is outside [{lo}, {hi}]")
+    if meta[M_LIVE] > meta[M_HIGH] or meta[M_LIVE] + meta[M_FREE] != meta[M_HIGH]:
+        raise bad("its live, free and used slot counts disagree")
+    high, tree_n, buf_n, n_nodes = meta[M_HIGH], meta[M_TREE_N], meta[M_BUF_N], meta[M_NODES]
+
+    def slots_ok(slots) -> bool:
+        return bool(np.all((slots >= 0) & (slots < high)))
+
+    if not (
+        slots_ok(data.free[: meta[M_FREE]])
+        and slots_ok(data.tree_slot[:tree_n])
+        and slots_ok(data.buf_slot[:buf_n])
+        and slots_ok(data.lru_slot[: meta[M_LRU_N]])
+    ):
+        raise bad("its free list or index names slots that do not exist")
+    if np.count_nonzero(data.ids[:high] >= 0) != meta[M_LIVE] or np.any(data.ids[high:] >= 0):
+        raise bad("its ids disagree with its count of live cases")
+    if n_nodes:
+        start, end = data.node_start[:n_nodes], data.node_end[:n_nodes]
+        left = data.node_left[:n_nodes]
+        if not (
+            np.all((start >= 0) & (start <= end) & (end <= tree_n))
+            and np.all((left == -1) | ((left > 0) & (left + 1 < n_nodes)))
+        ):
+            raise bad("its kd-tree nodes point outside the tree")
+    live = data.ids[:high] >= 0
+    if not (np.isfinite(states[:high][live]).all() and np.isfinite(actions[:high][live]).all()):
+        raise bad("states and actions must be finite")
+    return data
+
+
+def check_helicopter_case_base(case_base, name: str = "case_base") -> CaseBase:
+    """``case_base`` if it is a :class:`CaseBase` of helicopter cases, 12-D states and 4-D
+    actions, whose arrays are consistent (:func:`check_data`); ``TypeError``/``ValueError``
+    naming ``name`` otherwise. Every function that flies a case base calls it first."""
+    if not isinstance(case_base, CaseBase):
+        raise TypeError(f"{name} must be a CaseBase, got {type(case_base).__name__}")
+    if (case_base.n_state, case_base.n_action) != (HELICOPTER_STATE_SIZE, HELICOPTER_ACTION_SIZE):
+        raise ValueError(
+            f"{name} must hold helicopter cases: {HELICOPTER_STATE_SIZE}-D states (the "
+            f"observations) and {HELICOPTER_ACTION_SIZE}-D actions, got n_state="
+            f"{case_base.n_state}, n_action={case_base.n_action}"
+        )
+    check_data(case_base.data, name)
+    return case_base

@@ -10,6 +10,7 @@ import numba
 import numpy as np
 from gymnasium import spaces
 
+from pisrl import validation
 from pisrl.sim import helicopter, mdps
 from pisrl.sim.helicopter import (
     ACTION_SIZE,
@@ -47,13 +48,16 @@ def _step(state, t, action, xi, wind, full_altitude, obs):
 
 
 def _check_replay(normals) -> np.ndarray:
-    arr = np.asarray(normals, dtype=np.float64)
-    if arr.ndim != 2 or arr.shape[1] != 6 or not 1 <= arr.shape[0] <= EPISODE_STEPS:
-        raise ValueError(
-            "options['normals'] must be an array of shape (n, 6) with 1 <= n <= 6000: one row of "
-            f"six standard normals (u, v, w, p, q, r) per step; got shape {arr.shape}"
-        )
-    return check_normals(arr, len(arr), "options['normals']")[0]
+    """A private, read-only copy of the replayed normals: later changes to the caller's array do
+    not reach the episode."""
+    name = "options['normals']"
+    what = "one row of six standard normals (u, v, w, p, q, r) per step, 1 <= n <= 6000"
+    arr = validation.array(normals, name, (None, 6), what=what)
+    if not 1 <= arr.shape[0] <= EPISODE_STEPS:
+        raise ValueError(f"{name} must have 1 to {EPISODE_STEPS} rows ({what}), got {len(arr)}")
+    arr = np.array(check_normals(arr, len(arr), name)[0], copy=True)
+    arr.setflags(write=False)
+    return arr
 
 
 class HelicopterHoverEnv(gym.Env[np.ndarray, np.ndarray]):
@@ -112,6 +116,16 @@ class HelicopterHoverEnv(gym.Env[np.ndarray, np.ndarray]):
     pays the worst cost for every remaining step, and the last step of a full episode pays 0.
     The task is undiscounted.
 
+    ## Cost
+
+    For safe reinforcement learning the environment reports a per-step cost in `info["cost"]`,
+    as Safety-Gymnasium does: 1.0 on the step that crashes (the step that returns
+    `terminated=True`), 0.0 on every other step. The sum of the costs of an episode is therefore
+    1 for a crashed episode and 0 for one that reaches step 6000, the quantity PI-SRL keeps
+    small. The reward is unchanged by it (the crash is also paid in the reward, see above).
+    :class:`SafetyStepWrapper` returns the cost in the step tuple,
+    `(obs, reward, cost, terminated, truncated, info)`, the step of Safety-Gymnasium's API.
+
     ## Starting State
 
     At rest at the origin, level, facing north: p = v = ω = 0, q = (0, 0, 0, 1), so the first
@@ -122,7 +136,7 @@ class HelicopterHoverEnv(gym.Env[np.ndarray, np.ndarray]):
     1. Termination: a crash, tested after each of the ten sub-steps of a step: a world velocity
        component beyond 5 m/s, |north| or |east| beyond 20 m (also |down| with
        `full_altitude=True`), a body rate beyond 12.566 rad/s, or |q_w| < cos 15° (the
-       helicopter tilted more than 30°). `info["crashed"]` says so.
+       helicopter tilted more than 30°). `info["crashed"]` says so, and `info["cost"]` is 1.0.
     2. Truncation: step 6000 (10 simulated minutes); `gymnasium.make` adds the `TimeLimit` of
        `max_episode_steps=6000`, and the environment itself also truncates there, since the
        reward of step 6000 is part of the task. Stepping on after either raises a
@@ -139,8 +153,16 @@ class HelicopterHoverEnv(gym.Env[np.ndarray, np.ndarray]):
     * `carry_noise`: keep the gust state from the previous episode on a `reset()` without a seed,
       as the Java code does (default off; a seeded reset always zeroes it).
 
-    `reset(options={"normals": array})` replays given gust normals: an (n, 6) array of standard
-    normals, one row per step (stepping beyond n raises a `RuntimeError`).
+    The flags must be `True` or `False` (a `TypeError` otherwise: the string `"False"` is not
+    a flag); `wind` as a vector must be one-dimensional (a `ValueError` otherwise).
+
+    `reset(options={"normals": array})` replays given gust normals: an (n, 6) array of finite
+    standard normals, one row per step, 1 <= n <= 6000 (stepping beyond n raises a
+    `RuntimeError`). The array is copied at the reset: changing it afterwards does not change
+    the episode. A NaN or infinite value, or another shape, raises a `ValueError`.
+
+    `info` after a step: `t` (steps taken), `crashed`, `cost` (see Cost) and `wind`, the world
+    wind (north, east) in m/s at the start of the step; after a reset: `t`, `crashed`, `wind`.
 
     Gust normals: each step draws `self.np_random.standard_normal(6)` (columns u, v, w, p, q, r),
     and nothing else is random, so `reset(seed=s)` followed by n steps of a policy is
@@ -160,6 +182,27 @@ class HelicopterHoverEnv(gym.Env[np.ndarray, np.ndarray]):
     ...     total += reward
     >>> print(f"{total:.6f}", terminated, truncated, info["t"])
     -76959.451737 False True 6000
+
+    ```
+
+    Safe-RL step tuples and a vector of environments (the episodes of each sub-environment are
+    those of a single environment with the same seed, step for step):
+
+    ```python
+    >>> import numpy as np
+    >>> from pisrl.sim import SafetyStepWrapper
+    >>> env = SafetyStepWrapper(gym.make("pisrl/HelicopterHover-v0"))
+    >>> obs, info = env.reset(seed=0)
+    >>> obs, reward, cost, terminated, truncated, info = env.step(np.array([0.0, 0.0, 0.0, 1.0]))
+    >>> cost, terminated
+    (0.0, False)
+    >>> envs = gym.make_vec("pisrl/HelicopterHover-v0", num_envs=2, vectorization_mode="sync")
+    >>> obs, info = envs.reset(seed=[0, 1])
+    >>> obs.shape
+    (2, 12)
+    >>> obs, reward, terminated, truncated, info = envs.step(teacher(obs))
+    >>> info["cost"]
+    array([0., 0.])
 
     ```
 
@@ -186,7 +229,7 @@ class HelicopterHoverEnv(gym.Env[np.ndarray, np.ndarray]):
 
     ## Version History
 
-    * v0: initial version (`pisrl` 0.1).
+    * v0: initial version (`pisrl` 0.1); `info["cost"]` added (the episodes are unchanged).
     """
 
     metadata = {"render_modes": []}
@@ -204,8 +247,7 @@ class HelicopterHoverEnv(gym.Env[np.ndarray, np.ndarray]):
             ("full_altitude", full_altitude),
             ("carry_noise", carry_noise),
         ):
-            if not isinstance(value, bool | np.bool_):
-                raise TypeError(f"{name} must be True or False, got {value!r}")
+            validation.boolean(value, name)
         if render_mode is not None:
             raise ValueError(f"render_mode must be None (no render modes), got {render_mode!r}")
         self.render_mode = render_mode
@@ -286,8 +328,46 @@ class HelicopterHoverEnv(gym.Env[np.ndarray, np.ndarray]):
         self._t = t = t + 1
         truncated = t >= EPISODE_STEPS and not crashed
         self._done = crashed or truncated
-        info = {"t": t, "crashed": crashed, "wind": np.array((wind_n, wind_e))}
+        info = {
+            "t": t,
+            "crashed": crashed,
+            "cost": 1.0 if crashed else 0.0,
+            "wind": np.array((wind_n, wind_e)),
+        }
         return self._obs.copy(), reward, crashed, truncated, info
+
+
+class SafetyStepWrapper(gym.Wrapper):
+    """The step of Safety-Gymnasium's API: ``(obs, reward, cost, terminated, truncated, info)``.
+
+    Wraps a :class:`HelicopterHoverEnv` (or ``gymnasium.make("pisrl/HelicopterHover-v0")``) and
+    moves ``info["cost"]`` (1.0 on the crashing step, 0.0 otherwise) into the step tuple, in the
+    place Safety-Gymnasium's environments return it; ``info`` still holds it too. ``reset`` is
+    Gymnasium's. The episodes are those of the wrapped environment, unchanged.
+
+    >>> import gymnasium as gym
+    >>> import numpy as np
+    >>> import pisrl
+    >>> env = SafetyStepWrapper(gym.make("pisrl/HelicopterHover-v0"))
+    >>> obs, info = env.reset(seed=1)
+    >>> costs = 0.0
+    >>> for _ in range(100):  # collective -1: pushed down at 52 m/s², it crashes at once
+    ...     obs, reward, cost, terminated, truncated, info = env.step(np.array([0, 0, 0, -1.0]))
+    ...     costs += cost
+    ...     if terminated or truncated:
+    ...         break
+    >>> terminated, costs, info["t"]
+    (True, 1.0, 1)
+    """
+
+    def step(self, action):
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        if "cost" not in info:
+            raise KeyError(
+                "SafetyStepWrapper needs an environment that reports info['cost'] "
+                "(pisrl/HelicopterHover-v0 does)"
+            )
+        return obs, reward, float(info["cost"]), terminated, truncated, info
 
 
 def register() -> None:

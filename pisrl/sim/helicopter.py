@@ -25,7 +25,10 @@ every episode, so the episode kernels read it from :func:`wind_table` (its sub-s
 computed once per MDP and kept by :func:`cached_wind_table`); :func:`control_step` computes it in
 place. Both give the same numbers, bit for bit.
 
-Compiled kernels for other modules' own loops (numba ``njit``; stable signatures):
+Compiled kernels for other modules' own loops (numba ``njit``; stable signatures). Called from
+Python they first check their arguments (sizes, dtypes, finiteness: a ``ValueError`` or
+``TypeError`` naming the argument instead of a read or write out of bounds); called from compiled
+code they run unchecked, at full speed (:func:`pisrl.validation.compiled_with_checks`):
 
 * :func:`control_step` ``(state, t, action, xi, wind, full_altitude) -> crashed`` (§3);
 * :func:`control_step_table` ``(state, t, action, xi, table, full_altitude) -> crashed``;
@@ -44,6 +47,7 @@ from typing import NamedTuple
 import numba
 import numpy as np
 
+from pisrl import validation
 from pisrl.sim import mdps
 from pisrl.sim.teacher import TEACHER_B, TEACHER_W, linear_action
 
@@ -337,6 +341,83 @@ def step_reward(state, t_after, crashed):
 
 
 # ---------------------------------------------------------------------------------------------
+# Checked entry points: the kernels above, called from Python, validate their arguments first
+# (pisrl.validation): a wrong size is a ValueError naming the argument, never a read or write out
+# of bounds. Compiled callers get the kernels unchanged.
+# ---------------------------------------------------------------------------------------------
+_STATE_TEXT = "the simulator state: position, velocity, body rates, quaternion, gusts"
+_WIND_TEXT = "the eight wind coefficients of as_wind"
+
+
+def _checked_state(state) -> np.ndarray:
+    return validation.array(state, "state", (STATE_SIZE,), out=True, what=_STATE_TEXT)
+
+
+def _checked_wind(wind) -> np.ndarray:
+    return validation.array(wind, "wind", (8,), what=_WIND_TEXT)
+
+
+def _step_arguments(state, t, action, xi):
+    return (
+        _checked_state(state),
+        validation.integer(t, "t", 0),
+        validation.array(
+            action, "action", (ACTION_SIZE,), what="aileron, elevator, rudder, collective"
+        ),
+        validation.array(xi, "xi", (6,), what="six standard normals u, v, w, p, q, r"),
+    )
+
+
+def _check_control_step(state, t, action, xi, wind, full_altitude):
+    return (
+        *_step_arguments(state, t, action, xi),
+        _checked_wind(wind),
+        validation.boolean(full_altitude, "full_altitude"),
+    )
+
+
+def _check_control_step_table(state, t, action, xi, table, full_altitude):
+    args = _step_arguments(state, t, action, xi)
+    table = validation.array(table, "table", (None, 2), what="wind_table(wind, n): north, east")
+    if len(table) < (args[1] + 1) * SUBSTEPS:
+        raise ValueError(
+            f"table: the wind table is shorter than the episode: control step t={args[1]} needs "
+            f"at least {(args[1] + 1) * SUBSTEPS} rows (wind_table(wind, n) with n > t), got "
+            f"{len(table)}"
+        )
+    return (*args, table, validation.boolean(full_altitude, "full_altitude"))
+
+
+def _check_observe(state, out):
+    out = validation.array(out, "out", (OBS_SIZE,), out=True, finite=False)
+    return _checked_state(state), out
+
+
+def _check_step_reward(state, t_after, crashed):
+    return (
+        _checked_state(state),
+        validation.integer(t_after, "t_after", 0),
+        validation.boolean(crashed, "crashed"),
+    )
+
+
+def _check_wind_at(wind, tau):
+    return _checked_wind(wind), validation.real(tau, "tau")
+
+
+def _check_wind_table(wind, steps):
+    return _checked_wind(wind), validation.integer(steps, "steps", 0, EPISODE_STEPS)
+
+
+control_step = validation.compiled_with_checks(control_step, _check_control_step)
+control_step_table = validation.compiled_with_checks(control_step_table, _check_control_step_table)
+observe = validation.compiled_with_checks(observe, _check_observe)
+step_reward = validation.compiled_with_checks(step_reward, _check_step_reward)
+wind_at = validation.compiled_with_checks(wind_at, _check_wind_at)
+wind_table = validation.compiled_with_checks(wind_table, _check_wind_table)
+
+
+# ---------------------------------------------------------------------------------------------
 # Episodes
 # ---------------------------------------------------------------------------------------------
 @numba.njit(cache=True)
@@ -439,14 +520,15 @@ def cached_wind_table(coefficients: np.ndarray, steps: int = EPISODE_STEPS) -> n
     The wind of an MDP is the same in every episode; a batch, or a series of episodes on one MDP,
     evaluates its sines once.
     """
-    coefficients = np.array(coefficients, dtype=np.float64)
+    coefficients = np.array(_checked_wind(coefficients), dtype=np.float64)  # a private copy
+    steps = validation.integer(steps, "steps", 0, EPISODE_STEPS)
     key = coefficients.tobytes()
     with _TABLES_LOCK:
         table = _TABLES.get(key)
         if table is not None and len(table) >= steps * SUBSTEPS:
             _TABLES.move_to_end(key)
             return table[: steps * SUBSTEPS]
-    table = wind_table(coefficients, max(steps, 1))
+    table = wind_table.kernel(coefficients, max(steps, 1))
     table.setflags(write=False)
     with _TABLES_LOCK:
         _TABLES[key] = table
@@ -525,15 +607,16 @@ def rollout(
 ) -> Rollout:
     """Fly one episode from the start state.
 
-    ``policy`` is ``"baseline"`` (the teacher, :mod:`pisrl.sim.teacher`), an open-loop ``(steps, 4)``
-    action array, or a callable ``obs -> action``. ``wind``: see :func:`as_wind`. ``normals`` is
-    ``None`` (noise-free) or a ``(steps, 6)`` array of standard normals, one row per control step.
-    The episode stops at a crash; ``full_altitude`` adds the altitude crash test (§7).
+    ``policy`` is ``"baseline"`` (the teacher, :mod:`pisrl.sim.teacher`), an open-loop
+    ``(steps, 4)`` action array, or a callable ``obs -> action``. ``wind``: see :func:`as_wind`.
+    ``normals`` is ``None`` (noise-free) or a ``(steps, 6)`` array of standard normals, one row
+    per control step. The episode stops at a crash; ``full_altitude`` (``True`` or ``False``,
+    a ``TypeError`` otherwise) adds the altitude crash test (§7).
     """
     steps = _check_steps(steps)
     coeffs = as_wind(wind)
     xi_all, noisy = check_normals(normals, steps)
-    full_altitude = bool(full_altitude)
+    full_altitude = validation.boolean(full_altitude, "full_altitude")
     if isinstance(policy, str):
         if policy != "baseline":
             raise ValueError(
@@ -571,16 +654,17 @@ def rollout(
 
 
 def _callable_episode(policy, table, normals, noisy, steps, full_altitude, obs, actions, rewards):
+    # The arguments are checked (rollout, check_action): the kernels are called unchecked.
     state = new_state()
     no_gust = np.zeros(6)
-    observe(state, obs[0])
+    observe.kernel(state, obs[0])
     for t in range(steps):
-        a = check_action(policy(obs[t].copy()), "policy(obs)")
+        a = np.ascontiguousarray(check_action(policy(obs[t].copy()), "policy(obs)"))
         np.clip(a, -MAX_ACTION, MAX_ACTION, out=actions[t])
         xi = normals[t] if noisy else no_gust
-        crashed = control_step_table(state, t, a, xi, table, full_altitude)
-        observe(state, obs[t + 1])
-        rewards[t] = step_reward(state, t + 1, crashed)
+        crashed = control_step_table.kernel(state, t, a, xi, table, full_altitude)
+        observe.kernel(state, obs[t + 1])
+        rewards[t] = step_reward.kernel(state, t + 1, crashed)
         if crashed:
             return t + 1, True
     return steps, False
@@ -603,6 +687,7 @@ def rollout_seeded(
     if not isinstance(rng, np.random.Generator):
         raise TypeError(f"rng must be a numpy.random.Generator, got {type(rng).__name__}")
     steps = _check_steps(steps)
+    validation.boolean(full_altitude, "full_altitude")
     normals = rng.standard_normal((steps, 6))
     return rollout(policy, wind, normals, steps, full_altitude=full_altitude)
 
@@ -633,6 +718,7 @@ def evaluate_linear(
     each return equals :attr:`Rollout.total_reward` of the same episode through :func:`rollout`.
     """
     steps = _check_steps(steps)
+    full_altitude = validation.boolean(full_altitude, "full_altitude")
     coeffs = as_wind(wind)
     W = TEACHER_W if weights is None else np.asarray(weights, dtype=np.float64)
     b = TEACHER_B if bias is None else np.asarray(bias, dtype=np.float64)
@@ -682,5 +768,5 @@ def evaluate_linear(
     returns = np.zeros(n)
     lengths = np.zeros(n, dtype=np.int64)
     crashed = np.zeros(n, dtype=np.bool_)
-    _linear_batch(W, b, table, xi, noisy, steps, bool(full_altitude), returns, lengths, crashed)
+    _linear_batch(W, b, table, xi, noisy, steps, full_altitude, returns, lengths, crashed)
     return BatchResult(returns, lengths, crashed)

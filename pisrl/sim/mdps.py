@@ -125,15 +125,24 @@ def as_wind_object(wind) -> Wind:
         return wind
     if isinstance(wind, str):
         return by_name(wind)
-    arr = np.asarray(wind, dtype=np.float64).ravel()
+    allowed = (
+        "wind must be None, an MDP name ('2009-1'), a Wind, a 2008 pair (p1, p2) in [-1, 1] or a "
+        "2009 8-vector in [0, 1]"
+    )
+    try:
+        arr = np.asarray(wind)
+    except (TypeError, ValueError) as err:  # ragged sequences
+        raise ValueError(f"{allowed}; got {wind!r}") from err
+    if isinstance(wind, bool | np.bool_) or arr.dtype == object or arr.dtype.kind not in "iuf":
+        raise TypeError(f"{allowed}; got {type(wind).__name__} {wind!r}")
+    if arr.ndim != 1:  # a (1, 8) or (2, 4) array is not silently flattened
+        raise ValueError(f"{allowed}: a one-dimensional vector; got shape {arr.shape}")
+    arr = arr.astype(np.float64)
     if arr.size == 2:
         return Wind(2008, tuple(map(float, arr)))
     if arr.size == 8:
         return Wind(2009, tuple(map(float, arr)))
-    raise ValueError(
-        "wind must be None, an MDP name ('2009-1'), a 2008 pair (p1, p2) in [-1, 1] or a 2009 "
-        f"8-vector in [0, 1]; got {arr.size} values"
-    )
+    raise ValueError(f"{allowed}; got {arr.size} values")
 
 
 # Mixture of the north parameters: (weight, mean, std).

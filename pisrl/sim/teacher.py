@@ -14,6 +14,8 @@ from __future__ import annotations
 import numba
 import numpy as np
 
+from pisrl import validation
+
 #: Weights W (4, 12) of the teacher, a = W·o + b.
 TEACHER_W = np.zeros((4, 12))
 TEACHER_W[0, 4], TEACHER_W[0, 1], TEACHER_W[0, 9] = -0.0196, -0.0367, -0.7475
@@ -47,6 +49,29 @@ def teacher_action(obs, out):
 def _teacher_rows(obs, out):
     for k in range(obs.shape[0]):
         linear_action(TEACHER_W, TEACHER_B, obs[k], out[k])
+
+
+def _check_linear_action(W, b, obs, out):
+    W = validation.array(W, "W", (None, None), what="actions × observations")
+    m, n = W.shape
+    return (
+        W,
+        validation.array(b, "b", (m,), what="one bias per row of W"),
+        validation.array(obs, "obs", (n,), what="one value per column of W"),
+        validation.array(out, "out", (m,), out=True, finite=False),
+    )
+
+
+def _check_teacher_action(obs, out):
+    return (
+        validation.array(obs, "obs", (12,), what="the 12 observations"),
+        validation.array(out, "out", (4,), out=True, finite=False),
+    )
+
+
+# Called from Python, the kernels check their arguments; compiled callers get them unchanged.
+linear_action = validation.compiled_with_checks(linear_action, _check_linear_action)
+teacher_action = validation.compiled_with_checks(teacher_action, _check_teacher_action)
 
 
 def teacher(obs) -> np.ndarray:

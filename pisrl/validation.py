@@ -1,0 +1,175 @@
+"""Checks at the boundary between Python callers and the compiled code.
+
+Every public function, configuration and wrapper of a compiled kernel validates its arguments
+here, so that a wrong type gives a ``TypeError`` and a wrong value, size or shape a
+``ValueError``, each naming the parameter and what it accepts, before any compiled loop runs.
+Inside the compiled loops nothing is checked again: they only ever see arrays of the sizes
+checked here.
+
+* :func:`boolean`, :func:`integer`, :func:`real` — scalars (a ``bool`` is not an integer here,
+  the string ``"False"`` is not a boolean, NaN is not a real in any range);
+* :func:`array` — an array of a given shape (``None`` for any length along an axis), dtype
+  float64 or int64, C-contiguous, finite unless told otherwise; ``out=True`` for an array the
+  kernel writes into (it must already be that exact array: never a converted copy);
+* :func:`compiled_with_checks` — makes a compiled kernel checked when Python calls it and
+  unchanged when compiled code calls it.
+"""
+
+from __future__ import annotations
+
+import functools
+import inspect
+import math
+from collections.abc import Callable, Sequence
+
+import numpy as np
+from numba.extending import overload
+
+__all__ = ["array", "boolean", "compiled_with_checks", "integer", "real"]
+
+
+def boolean(value, name: str) -> bool:
+    """``value`` if it is ``True`` or ``False`` (numpy's too); ``TypeError`` otherwise."""
+    if isinstance(value, bool | np.bool_):
+        return bool(value)
+    raise TypeError(f"{name} must be True or False, got {value!r}")
+
+
+def _range_text(lo, hi, lo_open: bool = False, hi_open: bool = False) -> str:
+    if lo is not None and hi is not None:
+        return f"in {'(' if lo_open else '['}{lo}, {hi}{')' if hi_open else ']'}"
+    if lo is not None:
+        return f"{'>' if lo_open else '>='} {lo}"
+    if hi is not None:
+        return f"{'<' if hi_open else '<='} {hi}"
+    return "finite"
+
+
+def integer(value, name: str, lo: int | None = None, hi: int | None = None) -> int:
+    """``value`` as an ``int`` if it is an integer (not a bool) in ``[lo, hi]``.
+
+    ``TypeError`` for a non-integer (``2.0`` and ``"2"`` included), ``ValueError`` outside the
+    range; either names ``name`` and the range.
+    """
+    allowed = _range_text(lo, hi) if (lo is not None or hi is not None) else "any integer"
+    if isinstance(value, bool | np.bool_) or not isinstance(value, int | np.integer):
+        raise TypeError(f"{name} must be an integer {allowed}, got {value!r}")
+    value = int(value)
+    if (lo is not None and value < lo) or (hi is not None and value > hi):
+        raise ValueError(f"{name} must be an integer {allowed}, got {value}")
+    return value
+
+
+def real(
+    value,
+    name: str,
+    lo: float | None = None,
+    hi: float | None = None,
+    *,
+    lo_open: bool = False,
+    hi_open: bool = False,
+) -> float:
+    """``value`` as a ``float`` if it is a finite real number in the range (bounds inclusive
+    unless ``lo_open`` / ``hi_open``); ``TypeError`` for a non-number or a bool, ``ValueError``
+    for NaN, ±inf or a value outside the range."""
+    allowed = _range_text(lo, hi, lo_open, hi_open)
+    if isinstance(value, bool | np.bool_) or not isinstance(value, int | float | np.number):
+        raise TypeError(f"{name} must be a real number {allowed}, got {value!r}")
+    if isinstance(value, complex | np.complexfloating):
+        raise TypeError(f"{name} must be a real number {allowed}, got {value!r}")
+    x = float(value)
+    if not math.isfinite(x):
+        raise ValueError(f"{name} must be a finite number {allowed}, got {x}")
+    if (lo is not None and (x < lo or (lo_open and x == lo))) or (
+        hi is not None and (x > hi or (hi_open and x == hi))
+    ):
+        raise ValueError(f"{name} must be {allowed}, got {x!r}")
+    return x
+
+
+def _shape_text(shape: Sequence[int | None]) -> str:
+    parts = ["n" if s is None else str(s) for s in shape]
+    return "(" + ", ".join(parts) + ("," if len(parts) == 1 else "") + ")"
+
+
+def array(
+    value,
+    name: str,
+    shape: Sequence[int | None],
+    *,
+    dtype=np.float64,
+    finite: bool = True,
+    out: bool = False,
+    what: str = "",
+) -> np.ndarray:
+    """``value`` as a C-contiguous array of ``dtype`` and ``shape`` (``None``: any length).
+
+    An input (``out=False``) may be any array-like that converts without loss of kind (a float
+    array for ``dtype=np.int64`` does not); it is returned converted, not copied when it already
+    fits. An output (``out=True``) must already be a writeable ``numpy.ndarray`` of exactly that
+    dtype, C-contiguous, since the kernel writes into it. ``finite`` rejects NaN and ±inf.
+    ``what`` is appended to the messages (e.g. what the rows mean).
+    """
+    dtype = np.dtype(dtype)
+    expected = f"{dtype} array of shape {_shape_text(shape)}"
+    tail = f" ({what})" if what else ""
+    if out:
+        if not isinstance(value, np.ndarray):
+            raise TypeError(
+                f"{name} must be a writeable, C-contiguous {expected}{tail} (it is written in "
+                f"place), got {type(value).__name__}"
+            )
+        if value.dtype != dtype or not value.flags.c_contiguous or not value.flags.writeable:
+            raise ValueError(
+                f"{name} must be a writeable, C-contiguous {expected}{tail} (it is written in "
+                f"place), got a {'' if value.flags.writeable else 'read-only '}"
+                f"{'' if value.flags.c_contiguous else 'non-contiguous '}{value.dtype} array"
+            )
+        arr = value
+    else:
+        if isinstance(value, str | bytes | dict | set) or value is None:
+            raise TypeError(f"{name} must be a {expected}{tail}, got {type(value).__name__}")
+        try:
+            raw = np.asarray(value)
+        except (TypeError, ValueError) as err:
+            raise TypeError(f"{name} must be a {expected}{tail}, got {value!r}") from err
+        if raw.dtype == object or raw.dtype.kind not in "biuf":
+            raise TypeError(f"{name} must be a {expected}{tail}, got an array of dtype {raw.dtype}")
+        if dtype.kind in "iu" and raw.dtype.kind == "f":
+            raise TypeError(f"{name} must be a {expected}{tail}, got floats ({raw.dtype})")
+        arr = np.ascontiguousarray(raw, dtype=dtype)
+    if arr.ndim != len(shape) or any(
+        s is not None and n != s for n, s in zip(arr.shape, shape, strict=True)
+    ):
+        raise ValueError(f"{name} must be a {expected}{tail}, got shape {arr.shape}")
+    if finite and dtype.kind == "f" and not np.isfinite(arr).all():
+        raise ValueError(f"{name} must be finite (no NaN or inf){tail}")
+    return arr
+
+
+def compiled_with_checks(kernel, check: Callable) -> Callable:
+    """A Python function that runs ``check(*args)`` and then ``kernel`` on what it returns.
+
+    ``kernel`` is a ``numba.njit`` dispatcher; ``check`` takes the kernel's arguments and returns
+    them validated (raising ``TypeError``/``ValueError`` naming the parameter). Compiled code that
+    calls the returned function compiles ``kernel``'s own source instead (a numba overload, inlined
+    if the kernel was ``inline="always"``): no check in the compiled loops, the same numbers. The
+    unchecked kernel stays reachable as ``.kernel`` for Python code that has checked already.
+    """
+    py_func = kernel.py_func
+    signature = inspect.signature(py_func)
+
+    @functools.wraps(py_func)
+    def checked(*args, **kwargs):
+        bound = signature.bind(*args, **kwargs)  # TypeError naming a missing argument
+        return kernel(*check(*bound.args))
+
+    def implementation(*args):
+        return py_func
+
+    # numba matches the overload's signature against the implementation's.
+    implementation.__signature__ = signature
+    inline = kernel.targetoptions.get("inline", "never")
+    overload(checked, inline=inline)(implementation)
+    checked.kernel = kernel
+    return checked
