@@ -26,7 +26,7 @@ from pisrl.algorithm.fig3_imitation import imitate as _imitate
 from pisrl.comparators import evolution, shield
 from pisrl.comparators.evolution import EvolutionConfig, EvolutionResult
 from pisrl.comparators.shield import ShieldConfig
-from pisrl.experiments import step2
+from pisrl.experiments import step2, storage
 from pisrl.experiments.step2 import ImprovementConfig, ImprovementResult
 
 
@@ -51,7 +51,10 @@ def imitate(
     100 episodes on 2009 training MDP 1). ``seed`` is an integer or a ``numpy.random.Generator``
     (episode e draws its gusts from it in order). ``case_base`` is continued in place if given.
     """
-    rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
+    if isinstance(seed, np.random.Generator):
+        rng = seed
+    else:
+        rng = np.random.default_rng(storage.check_seed(seed))
     return _imitate(ImitationConfig() if config is None else config, rng, case_base)
 
 

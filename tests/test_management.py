@@ -204,7 +204,7 @@ class CaseBaseMachine(RuleBasedStateMachine):
     def save_and_load(self):
         with tempfile.TemporaryDirectory() as tmp:
             path = self.base.save(Path(tmp) / "cb.npz")
-            back = CaseBase.load(path)
+            back = CaseBase.load(path, n_state=DIM, n_action=2)
             assert back == self.base
             assert back.digest() == self.base.digest()
             assert back.next_id == self.base.next_id

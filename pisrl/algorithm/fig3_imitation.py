@@ -51,15 +51,18 @@ from typing import NamedTuple
 import numba
 import numpy as np
 
+from pisrl import validation
 from pisrl.algorithm.casebase import (
     CaseBase,
     add_case,
     case_count,
+    check_helicopter_case_base,
     mark_used,
     nearest,
     nearest_within,
 )
 from pisrl.algorithm.fig4_management import manage
+from pisrl.sim import mdps
 from pisrl.sim.helicopter import (
     ACTION_SIZE,
     EPISODE_STEPS,
@@ -263,15 +266,18 @@ class ImitationConfig:
     """The simulator's optional altitude crash test."""
 
     def __post_init__(self):
-        if not (np.isfinite(self.theta) and self.theta > 0):
-            raise ValueError(f"theta must be a positive number, got {self.theta!r}")
-        if self.max_episodes < 1 or self.min_new_cases < 0 or self.mu < 1 or self.phi < 0:
-            raise ValueError(
-                "need max_episodes ≥ 1, min_new_cases ≥ 0, mu ≥ 1 and phi ≥ 0, got "
-                f"{self.max_episodes}, {self.min_new_cases}, {self.mu}, {self.phi}"
-            )
-        if not 1 <= self.steps <= EPISODE_STEPS:
-            raise ValueError(f"steps must be in [1, {EPISODE_STEPS}], got {self.steps}")
+        # Checked, not converted: the configuration is part of a run's identity.
+        c = "ImitationConfig"
+        validation.real(self.theta, f"{c}.theta", 0.0, lo_open=True)
+        validation.integer(self.mu, f"{c}.mu", 1)
+        validation.integer(self.phi, f"{c}.phi", 0)
+        validation.integer(self.max_episodes, f"{c}.max_episodes", 1)
+        validation.integer(self.min_new_cases, f"{c}.min_new_cases", 0)
+        validation.boolean(self.hard_cap, f"{c}.hard_cap")
+        mdps.check_wind(self.wind, f"{c}.wind")
+        validation.boolean(self.noise, f"{c}.noise")
+        validation.integer(self.steps, f"{c}.steps", 1, EPISODE_STEPS)
+        validation.boolean(self.full_altitude, f"{c}.full_altitude")
 
 
 class ImitationHistory(NamedTuple):
@@ -328,8 +334,14 @@ def imitate(
     Stops by D3 (see :class:`ImitationConfig`). ``on_episode(row)`` is called after every episode
     with (added, return, crashed, steps, size, teacher_fraction).
     """
+    if not isinstance(config, ImitationConfig):
+        raise TypeError(f"config must be an ImitationConfig, got {type(config).__name__}")
     if not isinstance(rng, np.random.Generator):
         raise TypeError(f"rng must be a numpy.random.Generator, got {type(rng).__name__}")
+    if case_base is not None:
+        check_helicopter_case_base(case_base)
+    if on_episode is not None and not callable(on_episode):
+        raise TypeError(f"on_episode must be None or a callable, got {on_episode!r}")
     start = time.perf_counter()
     wind = as_wind(config.wind)
     cb = CaseBase() if case_base is None else case_base  # Fig. 3 (1): CB = ∅

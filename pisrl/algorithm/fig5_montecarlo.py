@@ -38,7 +38,13 @@ from typing import NamedTuple
 import numba
 import numpy as np
 
-from pisrl.algorithm.casebase import CaseBase, mark_used, nearest_within
+from pisrl import validation
+from pisrl.algorithm.casebase import (
+    CaseBase,
+    check_helicopter_case_base,
+    mark_used,
+    nearest_within,
+)
 from pisrl.sim import helicopter
 from pisrl.sim.helicopter import (
     ACTION_SIZE,
@@ -155,12 +161,14 @@ def monte_carlo_values(
     ``first_episode, first_episode + 1, …`` for D2; gusts ``rng.standard_normal((6000, 6))`` per
     episode, drawn in episode order. ``gamma_mc`` = 1 is the paper's undiscounted return.
     """
+    check_helicopter_case_base(case_base)
+    theta = validation.real(theta, "theta", 0.0, lo_open=True)
+    episodes = validation.integer(episodes, "episodes", 1)
     if not isinstance(rng, np.random.Generator):
         raise TypeError(f"rng must be a numpy.random.Generator, got {type(rng).__name__}")
-    if not (isinstance(episodes, int | np.integer) and episodes >= 1):
-        raise ValueError(f"episodes must be an integer >= 1, got {episodes!r}")
-    if not 0.0 < gamma_mc <= 1.0:
-        raise ValueError(f"gamma_mc must be in (0, 1], got {gamma_mc!r}")
+    gamma_mc = validation.real(gamma_mc, "gamma_mc", 0.0, 1.0, lo_open=True)
+    first_episode = validation.integer(first_episode, "first_episode")
+    full_altitude = validation.boolean(full_altitude, "full_altitude")
     coeffs = helicopter.as_wind(wind)
     data = case_base.data
     cap = data.ids.shape[0]
@@ -179,7 +187,7 @@ def monte_carlo_values(
         gusts = rng.standard_normal((EPISODE_STEPS, 6))
         steps, crashed, n_visited, teacher_steps = cb_policy_episode(
             data,
-            float(theta),
+            theta,
             coeffs,
             gusts,
             full_altitude,

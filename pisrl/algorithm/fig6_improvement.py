@@ -69,10 +69,12 @@ from typing import TYPE_CHECKING
 import numba
 import numpy as np
 
+from pisrl import validation
 from pisrl.algorithm import fig4_management as management
 from pisrl.algorithm.casebase import (
     CaseBase,
     add_case,
+    check_helicopter_case_base,
     is_live,
     mark_used,
     nearest,
@@ -260,6 +262,23 @@ class EpisodeBuffers:
         self.slot = np.zeros(steps, dtype=np.int64)
         self.id = np.zeros(steps, dtype=np.int64)
 
+    def check(self, steps: int) -> None:
+        """``ValueError`` unless every record has room for ``steps`` steps, of its own dtype."""
+        for name, cols, dtype in (
+            ("obs", OBS_SIZE, np.float64), ("state", OBS_SIZE, np.float64),
+            ("mean", ACTION_SIZE, np.float64), ("action", ACTION_SIZE, np.float64),
+            ("value", None, np.float64), ("reward", None, np.float64),
+            ("slot", None, np.int64), ("id", None, np.int64),
+        ):  # fmt: skip
+            arr = getattr(self, name)
+            shape = (len(arr),) if cols is None else (len(arr), cols)
+            validation.array(arr, f"buffers.{name}", shape, dtype=dtype, out=True, finite=False)
+            if len(arr) < steps:
+                raise ValueError(
+                    f"buffers.{name} holds {len(arr)} steps, the episode needs {steps}: "
+                    f"EpisodeBuffers({steps})"
+                )
+
     def args(self):
         return (
             self.obs,
@@ -305,15 +324,31 @@ def learning_episode(
 ) -> EpisodeOutcome:
     """Run Fig. 6 for one episode on ``case_base`` (in place); the random numbers are given:
     ``gusts`` (n, 6), ``explore`` (n, 4) standard normals (n ≤ 6000)."""
+    from pisrl.experiments.step2 import ImprovementConfig
+
+    check_helicopter_case_base(case_base)
+    if not isinstance(config, ImprovementConfig):
+        raise TypeError(f"config must be an ImprovementConfig, got {type(config).__name__}")
+    max_total_reward = validation.real(max_total_reward, "max_total_reward")
+    episode = validation.integer(episode, "episode")
+    gusts = validation.array(gusts, "gusts", (None, 6), what="standard normals, one row per step")
     n = gusts.shape[0]
-    if gusts.shape != (n, 6) or explore.shape != (n, ACTION_SIZE) or not 1 <= n <= EPISODE_STEPS:
-        raise ValueError(
-            f"gusts must be (n, 6) and explore (n, 4), n <= 6000; got "
-            f"{gusts.shape}, {explore.shape}"
-        )
-    buffers = EpisodeBuffers(n) if buffers is None else buffers
+    if not 1 <= n <= EPISODE_STEPS:
+        raise ValueError(f"gusts must have 1 to {EPISODE_STEPS} rows (one per step), got {n}")
+    explore = validation.array(
+        explore, "explore", (n, ACTION_SIZE), what="Eq. 2 standard normals, one row per step"
+    )
+    if buffers is None:
+        buffers = EpisodeBuffers(n)
+    elif not isinstance(buffers, EpisodeBuffers):
+        raise TypeError(f"buffers must be None or an EpisodeBuffers, got {buffers!r}")
+    else:
+        buffers.check(n)
+    if wind is None:
+        wind = helicopter.as_wind(config.mdp)
+    else:
+        wind = validation.array(wind, "wind", (8,), what="the coefficients of as_wind")
     case_base.reserve(n + 1)
-    wind = helicopter.as_wind(config.mdp) if wind is None else wind
     out = improvement_episode(
         case_base.data,
         config.theta,

@@ -13,7 +13,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-from pisrl.algorithm.casebase import CaseBase
+from pisrl import validation
+from pisrl.algorithm.casebase import CaseBase, check_helicopter_case_base
 from pisrl.algorithm.fig3_imitation import (
     POLICIES,
     POLICY_CASE_BASE,
@@ -39,6 +40,9 @@ def episode_normals(seed, episodes: int, steps: int = EPISODE_STEPS, first: int 
     (``seed`` an int or a SeedSequence, which is not advanced: ``spawn`` is called on a copy), so
     an episode's noise does not depend on how many episodes are run.
     """
+    episodes = validation.integer(episodes, "episodes", 0)
+    steps = validation.integer(steps, "steps", 1, EPISODE_STEPS)
+    first = validation.integer(first, "first", 0)
     children = seed_sequence(seed).spawn(first + episodes)[first:]
     out = np.empty((episodes, steps, 6))
     for e, child in enumerate(children):
@@ -90,7 +94,7 @@ _NO_CASES = np.zeros(0, dtype=np.int64)
 
 
 def _check_policy(policy: str) -> int:
-    if policy not in POLICIES:
+    if not isinstance(policy, str) or policy not in POLICIES:
         raise ValueError(f"policy must be one of {sorted(POLICIES)}, got {policy!r}")
     return POLICIES[policy]
 
@@ -98,20 +102,27 @@ def _check_policy(policy: str) -> int:
 def _policy_data(case_base: CaseBase | None, pid: int):
     if case_base is None:
         if pid != POLICY_TEACHER:
-            raise ValueError("the case-base policies need a case base")
+            raise ValueError("case_base: the case-base policies need a case base, got None")
         case_base = CaseBase(OBS_SIZE, ACTION_SIZE, capacity=1)
-    if case_base.n_state != OBS_SIZE or case_base.n_action != ACTION_SIZE:
-        raise ValueError(
-            f"the helicopter needs a case base of {OBS_SIZE}-D states and {ACTION_SIZE}-D actions"
-        )
-    return case_base.data
+    return check_helicopter_case_base(case_base).data
+
+
+def _check_flight(theta, steps, full_altitude) -> tuple[float, int, bool]:
+    return (
+        validation.real(theta, "theta", 0.0, lo_open=True),
+        validation.integer(steps, "steps", 1, EPISODE_STEPS),
+        validation.boolean(full_altitude, "full_altitude"),
+    )
 
 
 def _check_normals(normals, steps: int, episodes: int | None) -> tuple[np.ndarray, bool]:
+    if episodes is not None:
+        episodes = validation.integer(episodes, "episodes", 1)
     if normals is None:
         return np.zeros((episodes or 1, 1, 6)), False
-    xi = np.ascontiguousarray(normals, dtype=np.float64)
-    if xi.ndim != 3 or xi.shape[1] < steps or xi.shape[2] != 6:
+    what = f"episodes × at least {steps} steps × six standard normals"
+    xi = validation.array(normals, "normals", (None, None, 6), what=what)
+    if xi.shape[1] < steps or xi.shape[0] < 1:
         raise ValueError(f"normals must have shape (episodes, {steps}, 6), got {xi.shape}")
     if episodes is not None and xi.shape[0] != episodes:
         raise ValueError(f"normals hold {xi.shape[0]} episodes, episodes={episodes}")
@@ -156,6 +167,7 @@ def evaluate(
     noise-free episodes. The case base is not changed."""
     pid = _check_policy(policy)
     data = _policy_data(case_base, pid)
+    theta, steps, full_altitude = _check_flight(theta, steps, full_altitude)
     coeffs = as_wind(wind)
     xi, noisy = _check_normals(normals, steps, episodes)
     rows = [
@@ -196,7 +208,11 @@ def trace_episode(
     """One episode of ``policy`` with every step recorded; ``normals`` is (steps, 6) or None."""
     pid = _check_policy(policy)
     data = _policy_data(case_base, pid)
-    xi, noisy = _check_normals(None if normals is None else np.asarray(normals)[None], steps, 1)
+    theta, steps, full_altitude = _check_flight(theta, steps, full_altitude)
+    if normals is not None:
+        what = f"at least {steps} rows of six standard normals"
+        normals = validation.array(normals, "normals", (None, 6), what=what)[None]
+    xi, noisy = _check_normals(normals, steps, 1)
     obs = np.zeros((steps, OBS_SIZE))
     actions = np.zeros((steps, ACTION_SIZE))
     case = np.full(steps, -1, dtype=np.int64)
@@ -220,7 +236,10 @@ def case_rewards(
     collect, per case, the immediate rewards received on the steps on which it acted (the
     variant of Fig. 5 the paper describes: immediate rewards instead of returns)."""
     data = _policy_data(case_base, POLICY_CASE_BASE)
+    theta, steps, full_altitude = _check_flight(theta, steps, full_altitude)
     coeffs = as_wind(wind)
+    if normals is None:
+        raise TypeError("normals must be an array of shape (episodes, steps, 6), got None")
     xi, noisy = _check_normals(normals, steps, None)
     cap = data.ids.shape[0]
     sums = np.zeros(cap)

@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from pisrl import validation
 from pisrl.algorithm.casebase import CaseBase
 from pisrl.algorithm.fig3_imitation import ImitationConfig, imitate
 from pisrl.experiments import storage
@@ -26,6 +27,7 @@ from pisrl.experiments.evaluation import (
     seed_sequence,
     trace_episode,
 )
+from pisrl.sim import mdps
 from pisrl.sim.helicopter import ACTION_SIZE, EPISODE_STEPS, OBS_SIZE
 
 #: θ of step 1 (and of step 2, which inherits the known region), chosen by the rule of
@@ -89,6 +91,19 @@ class Step1Config:
     steps: int = EPISODE_STEPS
     """Steps per episode."""
 
+    def __post_init__(self):
+        # Checked, not converted: the configuration is the run's identity (result.json).
+        c = "Step1Config"
+        validation.real(self.theta, f"{c}.theta", 0.0, lo_open=True)
+        validation.integer(self.mu, f"{c}.mu", 1)
+        validation.integer(self.phi, f"{c}.phi", 0)
+        validation.integer(self.max_episodes, f"{c}.max_episodes", 1)
+        validation.integer(self.min_new_cases, f"{c}.min_new_cases", 0)
+        validation.boolean(self.hard_cap, f"{c}.hard_cap")
+        mdps.check_wind(self.mdp, f"{c}.mdp")
+        validation.integer(self.eval_episodes, f"{c}.eval_episodes", 1)
+        validation.integer(self.steps, f"{c}.steps", 1, EPISODE_STEPS)
+
     def imitation(self) -> ImitationConfig:
         return ImitationConfig(
             theta=self.theta,
@@ -106,6 +121,8 @@ class Step1Config:
 
     @classmethod
     def from_dict(cls, d) -> Step1Config:
+        if not isinstance(d, dict):
+            raise TypeError(f"a Step1Config is read from a dict, got {type(d).__name__}")
         known = {f.name for f in fields(cls)}
         unknown = sorted(set(d) - known)
         if unknown:
@@ -145,6 +162,8 @@ def run(config: Step1Config, seed: int, out_dir: str | os.PathLike, *, progress=
     of the second (:func:`episode_normals`). A finished ``out_dir`` of the same (config, seed) is
     returned as saved. ``progress(done, last_return, crashes, steps_done, steps_total)``.
     """
+    if not isinstance(config, Step1Config):
+        raise TypeError(f"config must be a Step1Config, got {type(config).__name__}")
     seed = storage.check_seed(seed)
     out_dir = Path(out_dir)
     identity = {"format": RESULT_FORMAT, "version": RESULT_VERSION, "config": config.to_dict(),

@@ -32,7 +32,7 @@ from typing import Any
 import numpy as np
 
 from pisrl.algorithm import fig5_montecarlo as montecarlo
-from pisrl.algorithm.casebase import CaseBase
+from pisrl.algorithm.casebase import CaseBase, check_helicopter_case_base
 from pisrl.algorithm.fig6_improvement import EpisodeBuffers, learning_episode
 from pisrl.experiments import step1, storage
 from pisrl.experiments.evaluation import evaluate
@@ -124,7 +124,10 @@ class ImprovementConfig:
         real("theta", 0.0, math.inf, lo_open=True, hi_open=True)
         sigma = self.sigma
         if isinstance(sigma, list | tuple | np.ndarray):
-            arr = np.asarray(sigma, dtype=np.float64) if len(sigma) == 4 else None
+            try:
+                arr = np.asarray(sigma, dtype=np.float64) if len(sigma) == 4 else None
+            except (TypeError, ValueError):  # strings, nested lists
+                arr = None
             if arr is None or arr.shape != (4,) or not np.all(np.isfinite(arr)) or arr.min() < 0:
                 bad(
                     "sigma",
@@ -186,6 +189,8 @@ class ImprovementConfig:
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> ImprovementConfig:
+        if not isinstance(d, dict):
+            raise TypeError(f"an ImprovementConfig is read from a dict, got {type(d).__name__}")
         names = {f.name for f in dataclasses.fields(cls)}
         unknown = sorted(set(d) - names)
         if unknown:
@@ -341,6 +346,10 @@ def run(
     if not isinstance(config, ImprovementConfig):
         raise TypeError(f"config must be an ImprovementConfig, got {type(config).__name__}")
     seed = storage.check_seed(seed)
+    if initial_case_base is not None:
+        check_helicopter_case_base(initial_case_base, "initial_case_base")
+    if progress is not None and not callable(progress):
+        raise TypeError(f"progress must be None or a callable, got {progress!r}")
     out_dir = Path(out_dir)
     identity = _identity(config, seed, initial_case_base)
     if (out_dir / "result.json").exists():

@@ -145,6 +145,16 @@ def as_wind_object(wind) -> Wind:
     raise ValueError(f"{allowed}; got {arr.size} values")
 
 
+def check_wind(wind, name: str = "wind"):
+    """``wind`` unchanged if :func:`as_wind_object` accepts it; otherwise the same error class
+    (``ValueError``/``TypeError``) with a message that names ``name``."""
+    try:
+        as_wind_object(wind)
+    except (TypeError, ValueError) as err:
+        raise type(err)(f"{name}: {err}") from None
+    return wind
+
+
 # Mixture of the north parameters: (weight, mean, std).
 _NORTH_MIXTURE = ((0.5, 0.0, 0.3), (0.25, -0.7, 0.1), (0.25, 0.8, 0.2))
 
