@@ -36,6 +36,7 @@ def boolean(value, name: str) -> bool:
 
 
 def _range_text(lo, hi, lo_open: bool = False, hi_open: bool = False) -> str:
+    lo, hi = (f"{x:g}" if isinstance(x, float) else x for x in (lo, hi))
     if lo is not None and hi is not None:
         return f"in {'(' if lo_open else '['}{lo}, {hi}{')' if hi_open else ']'}"
     if lo is not None:
@@ -99,6 +100,7 @@ def array(
     *,
     dtype=np.float64,
     finite: bool = True,
+    bound: float | None = None,
     out: bool = False,
     what: str = "",
 ) -> np.ndarray:
@@ -107,11 +109,12 @@ def array(
     An input (``out=False``) may be any array-like that converts without loss of kind (a float
     array for ``dtype=np.int64`` does not); it is returned converted, not copied when it already
     fits. An output (``out=True``) must already be a writeable ``numpy.ndarray`` of exactly that
-    dtype, C-contiguous, since the kernel writes into it. ``finite`` rejects NaN and ±inf.
+    dtype, C-contiguous, since the kernel writes into it. ``finite`` rejects NaN and ±inf,
+    ``bound`` any value of larger magnitude.
     ``what`` is appended to the messages (e.g. what the rows mean).
     """
     dtype = np.dtype(dtype)
-    expected = f"{dtype} array of shape {_shape_text(shape)}"
+    expected = f"array of dtype {dtype} and shape {_shape_text(shape)}"
     tail = f" ({what})" if what else ""
     if out:
         if not isinstance(value, np.ndarray):
@@ -128,22 +131,29 @@ def array(
         arr = value
     else:
         if isinstance(value, str | bytes | dict | set) or value is None:
-            raise TypeError(f"{name} must be a {expected}{tail}, got {type(value).__name__}")
+            raise TypeError(f"{name} must be an {expected}{tail}, got {type(value).__name__}")
         try:
             raw = np.asarray(value)
         except (TypeError, ValueError) as err:
-            raise TypeError(f"{name} must be a {expected}{tail}, got {value!r}") from err
+            raise TypeError(f"{name} must be an {expected}{tail}, got {value!r}") from err
         if raw.dtype == object or raw.dtype.kind not in "biuf":
-            raise TypeError(f"{name} must be a {expected}{tail}, got an array of dtype {raw.dtype}")
+            raise TypeError(
+                f"{name} must be an {expected}{tail}, got an array of dtype {raw.dtype}"
+            )
         if dtype.kind in "iu" and raw.dtype.kind == "f":
-            raise TypeError(f"{name} must be a {expected}{tail}, got floats ({raw.dtype})")
+            raise TypeError(f"{name} must be an {expected}{tail}, got floats ({raw.dtype})")
         arr = np.ascontiguousarray(raw, dtype=dtype)
     if arr.ndim != len(shape) or any(
         s is not None and n != s for n, s in zip(arr.shape, shape, strict=True)
     ):
-        raise ValueError(f"{name} must be a {expected}{tail}, got shape {arr.shape}")
+        raise ValueError(f"{name} must be an {expected}{tail}, got shape {arr.shape}")
     if finite and dtype.kind == "f" and not np.isfinite(arr).all():
         raise ValueError(f"{name} must be finite (no NaN or inf){tail}")
+    if bound is not None and arr.size and np.abs(arr).max() > bound:
+        raise ValueError(
+            f"{name} must lie in [-{bound:g}, {bound:g}]{tail}, got a value of magnitude "
+            f"{np.abs(arr).max():g}"
+        )
     return arr
 
 

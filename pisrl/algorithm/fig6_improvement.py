@@ -331,12 +331,15 @@ def learning_episode(
         raise TypeError(f"config must be an ImprovementConfig, got {type(config).__name__}")
     max_total_reward = validation.real(max_total_reward, "max_total_reward")
     episode = validation.integer(episode, "episode")
-    gusts = validation.array(gusts, "gusts", (None, 6), what="standard normals, one row per step")
+    bound = helicopter.MAX_NORMAL
+    gusts = validation.array(
+        gusts, "gusts", (None, 6), bound=bound, what="standard normals, one row per step"
+    )
     n = gusts.shape[0]
     if not 1 <= n <= EPISODE_STEPS:
         raise ValueError(f"gusts must have 1 to {EPISODE_STEPS} rows (one per step), got {n}")
     explore = validation.array(
-        explore, "explore", (n, ACTION_SIZE), what="Eq. 2 standard normals, one row per step"
+        explore, "explore", (n, ACTION_SIZE), bound=bound, what="Eq. 2 normals, one row per step"
     )
     if buffers is None:
         buffers = EpisodeBuffers(n)

@@ -21,7 +21,7 @@ from pisrl.algorithm.fig3_imitation import (
     POLICY_TEACHER,
     policy_episode,
 )
-from pisrl.sim.helicopter import ACTION_SIZE, EPISODE_STEPS, OBS_SIZE, as_wind
+from pisrl.sim.helicopter import ACTION_SIZE, EPISODE_STEPS, MAX_NORMAL, OBS_SIZE, as_wind
 from pisrl.sim.teacher import TEACHER_B, TEACHER_W
 
 
@@ -121,7 +121,7 @@ def _check_normals(normals, steps: int, episodes: int | None) -> tuple[np.ndarra
     if normals is None:
         return np.zeros((episodes or 1, 1, 6)), False
     what = f"episodes × at least {steps} steps × six standard normals"
-    xi = validation.array(normals, "normals", (None, None, 6), what=what)
+    xi = validation.array(normals, "normals", (None, None, 6), bound=MAX_NORMAL, what=what)
     if xi.shape[1] < steps or xi.shape[0] < 1:
         raise ValueError(f"normals must have shape (episodes, {steps}, 6), got {xi.shape}")
     if episodes is not None and xi.shape[0] != episodes:
@@ -211,7 +211,8 @@ def trace_episode(
     theta, steps, full_altitude = _check_flight(theta, steps, full_altitude)
     if normals is not None:
         what = f"at least {steps} rows of six standard normals"
-        normals = validation.array(normals, "normals", (None, 6), what=what)[None]
+        normals = validation.array(normals, "normals", (None, 6), bound=MAX_NORMAL, what=what)
+        normals = normals[None]
     xi, noisy = _check_normals(normals, steps, 1)
     obs = np.zeros((steps, OBS_SIZE))
     actions = np.zeros((steps, ACTION_SIZE))

@@ -82,6 +82,10 @@ WIND_MAX = 5.0  # m/s
 #: Crash penalty per remaining step: 3·MAX_POS² + 3·MAX_RATE² + 3·MAX_VEL² + (1 − cos²15°).
 CRASH_COST = 3 * MAX_POS**2 + 3 * MAX_RATE**2 + 3 * MAX_VEL**2 + (1.0 - MIN_QW**2)
 
+#: The largest magnitude accepted in gust normals. Standard normals never come near it (a
+#: generator's largest draws are below 10); far larger values overflow the dynamics to NaN.
+MAX_NORMAL = 1e6
+
 STATE_SIZE = 19
 OBS_SIZE = 12
 ACTION_SIZE = 4
@@ -364,7 +368,9 @@ def _step_arguments(state, t, action, xi):
         validation.array(
             action, "action", (ACTION_SIZE,), what="aileron, elevator, rudder, collective"
         ),
-        validation.array(xi, "xi", (6,), what="six standard normals u, v, w, p, q, r"),
+        validation.array(
+            xi, "xi", (6,), bound=MAX_NORMAL, what="six standard normals u, v, w, p, q, r"
+        ),
     )
 
 
@@ -559,10 +565,8 @@ def check_normals(normals, steps: int, name: str = "normals") -> tuple[np.ndarra
             f"standard normals (u, v, w, p, q, r) per control step, at least {steps} rows; "
             f"got shape {arr.shape}"
         )
-    arr = arr[:steps]
-    if not np.isfinite(arr).all():
-        raise ValueError(f"{name} must be finite (no NaN or inf)")
-    return np.ascontiguousarray(arr), True
+    arr = validation.array(arr[:steps], name, (steps, 6), bound=MAX_NORMAL, what="standard normals")
+    return arr, True
 
 
 def check_action(action, name: str = "action") -> np.ndarray:
@@ -731,9 +735,9 @@ def evaluate_linear(
                 f"one row of six standard normals per control step of each episode; "
                 f"got shape {xi.shape}"
             )
-        xi = xi[:, :steps]
-        if not np.isfinite(xi).all():
-            raise ValueError("normals must be finite (no NaN or inf)")
+        xi = validation.array(
+            xi[:, :steps], "normals", (None, steps, 6), bound=MAX_NORMAL, what="standard normals"
+        )
         sizes.add(len(xi))
     if episodes is not None:
         if isinstance(episodes, bool) or not isinstance(episodes, int | np.integer):
