@@ -234,18 +234,21 @@ def test_the_checked_kernels_give_the_numbers_of_the_compiled_ones():
 # ---------------------------------------------------------------------------------------------
 # Rollouts and evaluations: flags are booleans, winds are vectors, normals are finite
 # ---------------------------------------------------------------------------------------------
+FLAGGED = {
+    "rollout": lambda f: helicopter.rollout("baseline", "2009-1", None, 5, full_altitude=f),
+    "rollout_seeded": lambda f: helicopter.rollout_seeded(
+        "baseline", "2009-1", np.random.default_rng(0), 5, full_altitude=f
+    ),
+    "evaluate_linear": lambda f: helicopter.evaluate_linear("2009-1", steps=5, full_altitude=f),
+    "evaluate": lambda f: evaluation.evaluate(None, 1.0, "teacher", None, steps=5, full_altitude=f),
+    "env": lambda f: pisrl.sim.env.HelicopterHoverEnv(full_altitude=f),
+}
+
+
 @pytest.mark.parametrize("flag", ["False", "True", 0, 1, None, np.float64(0.0)])
-def test_boolean_parameters_are_real_booleans(flag):
-    raises_naming("full_altitude", lambda: helicopter.rollout("baseline", "2009-1", None, 5,
-                                                              full_altitude=flag))  # fmt: skip
-    rng = np.random.default_rng(0)
-    raises_naming("full_altitude", lambda: helicopter.rollout_seeded("baseline", "2009-1", rng, 5,
-                                                                     full_altitude=flag))  # fmt: skip
-    raises_naming("full_altitude", lambda: helicopter.evaluate_linear("2009-1", steps=5,
-                                                                      full_altitude=flag))  # fmt: skip
-    raises_naming("full_altitude", lambda: evaluation.evaluate(None, 1.0, "teacher", None,
-                                                               steps=5, full_altitude=flag))  # fmt: skip
-    raises_naming("full_altitude", lambda: pisrl.sim.env.HelicopterHoverEnv(full_altitude=flag))
+@pytest.mark.parametrize("entry", sorted(FLAGGED))
+def test_boolean_parameters_are_real_booleans(entry, flag):
+    raises_naming("full_altitude", lambda: FLAGGED[entry](flag))
 
 
 def test_the_string_false_no_longer_means_true():
