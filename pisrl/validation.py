@@ -96,7 +96,7 @@ def _shape_text(shape: Sequence[int | None]) -> str:
 def array(
     value,
     name: str,
-    shape: Sequence[int | None],
+    shape: Sequence[int | None] | None,
     *,
     dtype=np.float64,
     finite: bool = True,
@@ -104,7 +104,8 @@ def array(
     out: bool = False,
     what: str = "",
 ) -> np.ndarray:
-    """``value`` as a C-contiguous array of ``dtype`` and ``shape`` (``None``: any length).
+    """``value`` as a C-contiguous array of ``dtype`` and ``shape`` (``None``: any length along
+    that axis; ``shape=None``: any shape, for a caller that checks it itself).
 
     An input (``out=False``) may be any array-like that converts without loss of kind (a float
     array for ``dtype=np.int64`` does not); it is returned converted, not copied when it already
@@ -114,46 +115,56 @@ def array(
     ``what`` is appended to the messages (e.g. what the rows mean).
     """
     dtype = np.dtype(dtype)
-    expected = f"array of dtype {dtype} and shape {_shape_text(shape)}"
-    tail = f" ({what})" if what else ""
+
+    def wrong(got: str, kind=ValueError, written: bool = False) -> Exception:
+        # The message is built only on failure: the checks run on every call from Python.
+        expected = f"array of dtype {dtype}" + (
+            "" if shape is None else f" and shape {_shape_text(shape)}"
+        )
+        where = " (it is written in place)" if written else ""
+        tail = f" ({what})" if what else ""
+        prefix = "a writeable, C-contiguous " if written else "an "
+        return kind(f"{name} must be {prefix}{expected}{tail}{where}, got {got}")
+
     if out:
         if not isinstance(value, np.ndarray):
-            raise TypeError(
-                f"{name} must be a writeable, C-contiguous {expected}{tail} (it is written in "
-                f"place), got {type(value).__name__}"
+            raise wrong(type(value).__name__, TypeError, written=True)
+        flags = value.flags
+        if value.dtype != dtype or not flags.c_contiguous or not flags.writeable:
+            state = ("" if flags.writeable else "read-only ") + (
+                "" if flags.c_contiguous else "non-contiguous "
             )
-        if value.dtype != dtype or not value.flags.c_contiguous or not value.flags.writeable:
-            raise ValueError(
-                f"{name} must be a writeable, C-contiguous {expected}{tail} (it is written in "
-                f"place), got a {'' if value.flags.writeable else 'read-only '}"
-                f"{'' if value.flags.c_contiguous else 'non-contiguous '}{value.dtype} array"
-            )
+            raise wrong(f"a {state}{value.dtype} array", written=True)
         arr = value
+    elif isinstance(value, np.ndarray) and value.dtype == dtype and value.flags.c_contiguous:
+        arr = value  # the common case, without a conversion
     else:
         if isinstance(value, str | bytes | dict | set) or value is None:
-            raise TypeError(f"{name} must be an {expected}{tail}, got {type(value).__name__}")
+            raise wrong(type(value).__name__, TypeError)
         try:
             raw = np.asarray(value)
         except (TypeError, ValueError) as err:
-            raise TypeError(f"{name} must be an {expected}{tail}, got {value!r}") from err
+            raise wrong(repr(value), TypeError) from err
         if raw.dtype == object or raw.dtype.kind not in "biuf":
-            raise TypeError(
-                f"{name} must be an {expected}{tail}, got an array of dtype {raw.dtype}"
-            )
+            raise wrong(f"an array of dtype {raw.dtype}", TypeError)
         if dtype.kind in "iu" and raw.dtype.kind == "f":
-            raise TypeError(f"{name} must be an {expected}{tail}, got floats ({raw.dtype})")
+            raise wrong(f"floats ({raw.dtype})", TypeError)
         arr = np.ascontiguousarray(raw, dtype=dtype)
-    if arr.ndim != len(shape) or any(
-        s is not None and n != s for n, s in zip(arr.shape, shape, strict=True)
+    if shape is not None and (
+        arr.ndim != len(shape)
+        or any(s is not None and n != s for n, s in zip(arr.shape, shape, strict=True))
     ):
-        raise ValueError(f"{name} must be an {expected}{tail}, got shape {arr.shape}")
+        raise wrong(f"shape {arr.shape}")
     if finite and dtype.kind == "f" and not np.isfinite(arr).all():
-        raise ValueError(f"{name} must be finite (no NaN or inf){tail}")
-    if bound is not None and arr.size and np.abs(arr).max() > bound:
-        raise ValueError(
-            f"{name} must lie in [-{bound:g}, {bound:g}]{tail}, got a value of magnitude "
-            f"{np.abs(arr).max():g}"
-        )
+        raise ValueError(f"{name} must be finite (no NaN or inf)" + (f" ({what})" if what else ""))
+    if bound is not None and arr.size:
+        largest = np.abs(arr).max()
+        if largest > bound:
+            raise ValueError(
+                f"{name} must lie in [-{bound:g}, {bound:g}]"
+                + (f" ({what})" if what else "")
+                + f", got a value of magnitude {largest:g}"
+            )
     return arr
 
 
@@ -169,10 +180,13 @@ def compiled_with_checks(kernel, check: Callable) -> Callable:
     py_func = kernel.py_func
     signature = inspect.signature(py_func)
 
+    n_params = len(signature.parameters)
+
     @functools.wraps(py_func)
     def checked(*args, **kwargs):
-        bound = signature.bind(*args, **kwargs)  # TypeError naming a missing argument
-        return kernel(*check(*bound.args))
+        if kwargs or len(args) != n_params:
+            args = signature.bind(*args, **kwargs).args  # TypeError naming a missing argument
+        return kernel(*check(*args))
 
     def implementation(*args):
         return py_func

@@ -1085,13 +1085,15 @@ _INT_CASE_ARRAYS = (
 )  # fmt: skip
 
 
-def check_data(data, name: str = "case_base") -> CaseBaseData:
+def check_data(data, name: str = "case_base", *, deep: bool = True) -> CaseBaseData:
     """Check that ``data`` is a consistent :class:`CaseBaseData` before a kernel reads it.
 
     Every array must be C-contiguous, of its dtype and of the size the others imply (capacity
-    C, state size n, action size m, node count N), the counters in ``meta`` must lie within the
-    arrays, and the slots the index names must exist, so that no compiled operation reads or
-    writes outside them. O(C) and vectorised; ``ValueError`` naming ``name`` otherwise.
+    C, state size n, action size m, node count N) and the counters in ``meta`` must lie within
+    the arrays (O(1)); with ``deep``, also the slots that the free list and the index name must
+    exist and the live cases be finite (O(C), vectorised: a few ms at 50 000 cases), so that no
+    compiled operation reads or writes outside the arrays. ``ValueError`` naming ``name``
+    otherwise.
     """
     if not isinstance(data, CaseBaseData):
         raise TypeError(
@@ -1140,6 +1142,8 @@ def check_data(data, name: str = "case_base") -> CaseBaseData:
             raise bad(f"counter meta[{index}] = {meta[index]} is outside [{lo}, {hi}]")
     if meta[M_LIVE] > meta[M_HIGH] or meta[M_LIVE] + meta[M_FREE] != meta[M_HIGH]:
         raise bad("its live, free and used slot counts disagree")
+    if not deep:
+        return data
     high, tree_n, buf_n, n_nodes = meta[M_HIGH], meta[M_TREE_N], meta[M_BUF_N], meta[M_NODES]
 
     def slots_ok(slots) -> bool:
@@ -1162,16 +1166,19 @@ def check_data(data, name: str = "case_base") -> CaseBaseData:
             and np.all((left == -1) | ((left > 0) & (left + 1 < n_nodes)))
         ):
             raise bad("its kd-tree nodes point outside the tree")
-    live = data.ids[:high] >= 0
-    if not (np.isfinite(states[:high][live]).all() and np.isfinite(actions[:high][live]).all()):
+    # Every slot ever used: a deleted case's row keeps its (finite) numbers.
+    if not (np.isfinite(states[:high]).all() and np.isfinite(actions[:high]).all()):
         raise bad("states and actions must be finite")
     return data
 
 
-def check_helicopter_case_base(case_base, name: str = "case_base") -> CaseBase:
+def check_helicopter_case_base(
+    case_base, name: str = "case_base", *, deep: bool = True
+) -> CaseBase:
     """``case_base`` if it is a :class:`CaseBase` of helicopter cases, 12-D states and 4-D
-    actions, whose arrays are consistent (:func:`check_data`); ``TypeError``/``ValueError``
-    naming ``name`` otherwise. Every function that flies a case base calls it first."""
+    actions, whose arrays are consistent (:func:`check_data`, ``deep`` or not);
+    ``TypeError``/``ValueError`` naming ``name`` otherwise. Every function that flies a case base
+    calls it first (a function called once per episode, without ``deep``)."""
     if not isinstance(case_base, CaseBase):
         raise TypeError(f"{name} must be a CaseBase, got {type(case_base).__name__}")
     if (case_base.n_state, case_base.n_action) != (HELICOPTER_STATE_SIZE, HELICOPTER_ACTION_SIZE):
@@ -1180,5 +1187,5 @@ def check_helicopter_case_base(case_base, name: str = "case_base") -> CaseBase:
             f"observations) and {HELICOPTER_ACTION_SIZE}-D actions, got n_state="
             f"{case_base.n_state}, n_action={case_base.n_action}"
         )
-    check_data(case_base.data, name)
+    check_data(case_base.data, name, deep=deep)
     return case_base

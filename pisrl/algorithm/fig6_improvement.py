@@ -326,7 +326,7 @@ def learning_episode(
     ``gusts`` (n, 6), ``explore`` (n, 4) standard normals (n ≤ 6000)."""
     from pisrl.experiments.step2 import ImprovementConfig
 
-    check_helicopter_case_base(case_base)
+    check_helicopter_case_base(case_base, deep=False)  # once per episode: the O(1) checks
     if not isinstance(config, ImprovementConfig):
         raise TypeError(f"config must be an ImprovementConfig, got {type(config).__name__}")
     max_total_reward = validation.real(max_total_reward, "max_total_reward")

@@ -558,7 +558,7 @@ def check_normals(normals, steps: int, name: str = "normals") -> tuple[np.ndarra
     """
     if normals is None:
         return np.zeros((1, 6)), False
-    arr = np.asarray(normals, dtype=np.float64)
+    arr = validation.array(normals, name, None, finite=False)  # the type; the shape below
     if arr.ndim != 2 or arr.shape[1] != 6 or arr.shape[0] < steps:
         raise ValueError(
             f"{name} must be None (noise-free) or an array of shape ({steps}, 6): one row of six "
@@ -631,7 +631,7 @@ def rollout(
     elif callable(policy):
         kind = "callable"
     else:
-        plan = np.asarray(policy, dtype=np.float64)
+        plan = validation.array(policy, "policy", None, finite=False)
         if plan.ndim != 2 or plan.shape[1] != ACTION_SIZE or plan.shape[0] < steps:
             raise ValueError(
                 f"policy, as an open-loop plan, must have shape ({steps}, 4): one action "
@@ -724,11 +724,11 @@ def evaluate_linear(
     steps = _check_steps(steps)
     full_altitude = validation.boolean(full_altitude, "full_altitude")
     coeffs = as_wind(wind)
-    W = TEACHER_W if weights is None else np.asarray(weights, dtype=np.float64)
-    b = TEACHER_B if bias is None else np.asarray(bias, dtype=np.float64)
+    W = TEACHER_W if weights is None else validation.array(weights, "weights", None, finite=False)
+    b = TEACHER_B if bias is None else validation.array(bias, "bias", None, finite=False)
     sizes = {len(x) for x, nd in ((W, 3), (b, 2)) if x.ndim == nd}
     if normals is not None:
-        xi = np.asarray(normals, dtype=np.float64)
+        xi = validation.array(normals, "normals", None, finite=False)
         if xi.ndim != 3 or xi.shape[1] < steps or xi.shape[2] != 6:
             raise ValueError(
                 f"normals must be None (noise-free) or an array of shape (episodes, {steps}, 6): "
