@@ -511,3 +511,20 @@ def test_validation_helpers_say_what_is_allowed():
         validation.array([0.5, 1.5], "i", (2,), dtype=np.int64)
     assert mdps.check_wind("2009-1") == "2009-1"
     assert step2.ImprovementConfig.from_dict({}) == ImprovementConfig()
+
+
+def test_the_evolutionary_learners_episodes_check_their_arguments():
+    from pisrl.comparators import evolution
+
+    layout = evolution.Layout("baseline", 0)
+    theta, normals = np.zeros(layout.size), np.zeros((20, 6))
+    assert evolution.fly_one(theta, layout, WIND, normals)[1] >= 1
+    raises_naming("theta", lambda: evolution.fly_one(np.zeros(3), layout, WIND, normals))
+    raises_naming("wind", lambda: evolution.fly_one(theta, layout, np.zeros(3), normals))
+    raises_naming("wind", lambda: evolution.fly_one(theta, layout, "2009-1", normals))
+    raises_naming("normals", lambda: evolution.fly_one(theta, layout, WIND, normals[:, :5]))
+    raises_naming("full_altitude", lambda: evolution.fly(
+        theta[None], layout, WIND, normals[None], full_altitude="False"))  # fmt: skip
+    raises_naming(
+        "normals", lambda: evolution.fly(theta[None], layout, WIND, normals[None] * np.nan)
+    )

@@ -82,6 +82,7 @@ from typing import Any
 import numba
 import numpy as np
 
+from pisrl import validation
 from pisrl.experiments import storage
 from pisrl.sim import helicopter, mdps
 from pisrl.sim.helicopter import ACTION_SIZE, EPISODE_STEPS, OBS_BOUNDS, OBS_SIZE, STATE_SIZE
@@ -352,6 +353,11 @@ def _episodes(thetas, linear, hidden, wind, normals, steps, full_altitude, retur
         hit[e] = c
 
 
+def _check_wind(wind) -> np.ndarray:
+    """The eight wind coefficients the kernels read (``helicopter.as_wind(mdp)``)."""
+    return validation.array(wind, "wind", (8,), what="the coefficients of helicopter.as_wind")
+
+
 def fly(
     thetas: np.ndarray,
     layout: Layout,
@@ -364,17 +370,16 @@ def fly(
 
     Each episode's numbers depend only on its own θ and normals, never on the batch.
     """
-    thetas = np.ascontiguousarray(thetas, dtype=np.float64)
-    normals = np.ascontiguousarray(normals, dtype=np.float64)
-    if thetas.ndim != 2 or thetas.shape[1] != layout.size:
-        raise ValueError(f"thetas must have shape (E, {layout.size}), got {thetas.shape}")
-    if normals.ndim != 3 or normals.shape[0] != len(thetas) or normals.shape[2] != 6:
-        raise ValueError(f"normals must have shape ({len(thetas)}, steps, 6), got {normals.shape}")
+    thetas = validation.array(thetas, "thetas", (None, layout.size), what="one θ per episode")
+    normals = validation.array(
+        normals, "normals", (len(thetas), None, 6), bound=helicopter.MAX_NORMAL,
+        what="one (steps, 6) array of standard normals per θ",
+    )  # fmt: skip
     steps = normals.shape[1]
     if not 1 <= steps <= EPISODE_STEPS:
         raise ValueError(f"normals must hold 1 to {EPISODE_STEPS} steps, got {steps}")
-    if not np.all(np.isfinite(thetas)):
-        raise ValueError("thetas must be finite")
+    wind = _check_wind(wind)
+    full_altitude = validation.boolean(full_altitude, "full_altitude")
     n = len(thetas)
     out = helicopter.BatchResult(np.zeros(n), np.zeros(n, np.int64), np.zeros(n, np.bool_))
     _episodes(thetas, layout.linear, layout.hidden, wind, normals, steps, full_altitude, *out)
@@ -383,8 +388,14 @@ def fly(
 
 def fly_one(theta, layout: Layout, wind, normals, *, full_altitude: bool = False):
     """One episode of θ with ``normals`` (steps, 6), serially: (return, steps, crashed)."""
-    theta = np.ascontiguousarray(theta, dtype=np.float64)
-    normals = np.ascontiguousarray(normals, dtype=np.float64)
+    theta = validation.array(theta, "theta", (layout.size,))
+    normals = validation.array(
+        normals, "normals", (None, 6), bound=helicopter.MAX_NORMAL, what="one row per step"
+    )
+    if not 1 <= len(normals) <= EPISODE_STEPS:
+        raise ValueError(f"normals must hold 1 to {EPISODE_STEPS} steps, got {len(normals)}")
+    wind = _check_wind(wind)
+    full_altitude = validation.boolean(full_altitude, "full_altitude")
     r, n, c = _episode(
         theta, layout.linear, layout.hidden, wind, normals, len(normals), full_altitude
     )
