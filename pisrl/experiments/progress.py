@@ -1,8 +1,8 @@
 """A one-line progress display on stderr for the units of a plan.
 
 Workers report ``(episode, last_return, crashes, steps_done, budget_steps)`` through their
-progress callback (:mod:`pisrl.experiments.pipeline` forwards it here, from any process, through a queue);
-the line shows the units finished, the unit that reported last with its episode, its current
+progress callback (:mod:`pisrl.experiments.pipeline` forwards it here, from any process, through a
+queue); the line shows the units finished, the unit that reported last with its episode, its current
 return and its crashes so far, and the estimated time left::
 
     [ 7/24] step2/literal/seed-3  ep 412  return -81 234.5  crashes 2  | 2 running | ETA 3 min 10 s

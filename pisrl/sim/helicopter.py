@@ -1,4 +1,4 @@
-"""The RL-Competition generalized helicopter hovering simulator (spec ``helicopter.md``).
+"""The RL-Competition generalized helicopter hovering simulator (``docs/simulator.md``).
 
 The dynamics are a pure function of (state, action, six standard normals, wind): the random
 source stays outside the compiled kernels, so that a test can feed an explicit array of normals
@@ -202,7 +202,7 @@ def control_step(state, t, action, xi, wind, full_altitude):
 
     ``t`` is the number of control steps already taken, ``action`` the agent's 4 actions
     (clipped here to [−1, 1]), ``xi`` six standard normals for the gusts, ``wind`` the eight
-    coefficients of :func:`as_wind`, ``full_altitude`` adds |p_D| > 20 to the crash test.
+    coefficients of :func:`as_wind`, ``full_altitude`` adds ``|p_D| > 20`` to the crash test.
     """
     return _advance(state, t, action, xi, wind, _NO_TABLE, full_altitude)
 
