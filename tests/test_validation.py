@@ -417,6 +417,11 @@ def test_the_environment_never_observes_nan(normals, actions):
             break
 
 
+def test_reset_options_must_be_a_dict():
+    env = pisrl.sim.env.HelicopterHoverEnv()
+    raises_naming("options", lambda: env.reset(options=["normals"]))
+
+
 def test_every_step_reports_its_cost():
     env = gym.make(pisrl.ENV_ID)
     env.reset(seed=2)

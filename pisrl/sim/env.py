@@ -159,7 +159,8 @@ class HelicopterHoverEnv(gym.Env[np.ndarray, np.ndarray]):
     `reset(options={"normals": array})` replays given gust normals: an (n, 6) array of finite
     standard normals, one row per step, 1 <= n <= 6000 (stepping beyond n raises a
     `RuntimeError`). The array is copied at the reset: changing it afterwards does not change
-    the episode. A NaN or infinite value, or another shape, raises a `ValueError`.
+    the episode. A NaN or infinite value, one beyond ±10⁶ (`helicopter.MAX_NORMAL`: no draw of a
+    standard normal comes near it), or another shape raises a `ValueError`.
 
     `info` after a step: `t` (steps taken), `crashed`, `cost` (see Cost) and `wind`, the world
     wind (north, east) in m/s at the start of the step; after a reset: `t`, `crashed`, `wind`.
@@ -280,6 +281,8 @@ class HelicopterHoverEnv(gym.Env[np.ndarray, np.ndarray]):
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)
         replay = None
+        if options is not None and not isinstance(options, dict):
+            raise TypeError(f"options must be None or a dict, got {type(options).__name__}")
         if options:
             unknown = set(options) - {"normals"}
             if unknown:

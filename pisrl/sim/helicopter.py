@@ -351,6 +351,7 @@ def step_reward(state, t_after, crashed):
 # ---------------------------------------------------------------------------------------------
 _STATE_TEXT = "the simulator state: position, velocity, body rates, quaternion, gusts"
 _WIND_TEXT = "the eight wind coefficients of as_wind"
+_MAX_T = 10**9  # control steps: far beyond any episode, far below int64 overflow
 
 
 def _checked_state(state) -> np.ndarray:
@@ -364,7 +365,7 @@ def _checked_wind(wind) -> np.ndarray:
 def _step_arguments(state, t, action, xi):
     return (
         _checked_state(state),
-        validation.integer(t, "t", 0),
+        validation.integer(t, "t", 0, _MAX_T),
         validation.array(
             action, "action", (ACTION_SIZE,), what="aileron, elevator, rudder, collective"
         ),
@@ -402,7 +403,7 @@ def _check_observe(state, out):
 def _check_step_reward(state, t_after, crashed):
     return (
         _checked_state(state),
-        validation.integer(t_after, "t_after", 0),
+        validation.integer(t_after, "t_after", 0, _MAX_T),
         validation.boolean(crashed, "crashed"),
     )
 
