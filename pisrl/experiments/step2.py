@@ -55,9 +55,10 @@ MAX_REWARD_STARTS = ("mc_best", "zero")
 class ImprovementConfig:
     """Every parameter of step 2 (Fig. 5 and Fig. 6).
 
-    θ, σ, Θ, γ, α, μ, φ and ``mc_episodes`` are the output of ``replication/step2_parameters.py``
-    (seed 20240; σ and Θ rounded to three significant digits), which prints the evidence for each;
-    each field's line below says what it is and why it has its default.
+    θ, σ, Θ, γ, α, μ, φ and ``mc_episodes`` are the output of
+    ``replication/procedures/step2_parameters.py`` (seed 20240; σ and Θ rounded to three
+    significant digits), which prints the evidence for each; each field's line below says what it
+    is and why it has its default.
     """
 
     theta: float = step1.THETA
