@@ -6,7 +6,11 @@ case also carries
 
 * a stable integer **id**, handed out in increasing order and never reused, and
 * the episode in which it was **last used** (D2: the episode in which it was the nearest case
-  within θ at some step, or in which it was created or replaced), which Fig. 4 reads.
+  within θ at some step, or in which it was created or replaced), which Fig. 4 reads, and
+* optionally (:attr:`CaseBase.track_uses`) its **frequency of use** (D18): the number of distinct
+  episodes in which it was used in the D2 sense, which the journal version's least-frequently-used
+  management reads (:func:`pisrl.algorithm.fig4_management.manage_lfu`). The counter is off by
+  default; a case base without it saves exactly the file it saved before the counter existed.
 
 Retrieval is the paper's Eq. 1, the Euclidean distance on the raw state vector, exact, with ties
 broken by the smaller id.
@@ -130,6 +134,8 @@ class CaseBaseData(NamedTuple):
     leaf; the right child is ``left + 1``), buffer ``buf_slot``/``buf_id`` (C,), ``buf_pos`` (C,),
     scratch arrays ``work`` (C,) int64, ``stack_node`` / ``stack_bound`` for the query, and the
     least-recently-used queue ``lru_slot`` / ``lru_id`` (C,) (:func:`least_recently_used`).
+    ``uses`` (C,) int64 is the D18 use counter, or an empty array when it is off (its length is
+    the switch, so the compiled functions need no extra argument).
     """
 
     states: np.ndarray
@@ -156,6 +162,7 @@ class CaseBaseData(NamedTuple):
     stack_bound: np.ndarray
     lru_slot: np.ndarray
     lru_id: np.ndarray
+    uses: np.ndarray
 
 
 def _max_nodes(capacity: int, leaf_size: int) -> int:
@@ -172,8 +179,10 @@ def allocate(
     leaf_size: int = DEFAULT_LEAF_SIZE,
     min_buffer: int = DEFAULT_MIN_BUFFER,
     buffer_ratio: int = DEFAULT_BUFFER_RATIO,
+    track_uses: bool = False,
 ) -> CaseBaseData:
-    """An empty :class:`CaseBaseData` with room for ``capacity`` cases."""
+    """An empty :class:`CaseBaseData` with room for ``capacity`` cases (``track_uses``: with
+    the D18 use counter)."""
     capacity = max(1, int(capacity))
     nodes = _max_nodes(capacity, leaf_size)
     meta = np.zeros(N_META, dtype=np.int64)
@@ -209,6 +218,7 @@ def allocate(
         stack_bound=np.zeros(_STACK),
         lru_slot=np.zeros(capacity, dtype=i64),
         lru_id=np.zeros(capacity, dtype=i64),
+        uses=np.zeros(capacity if track_uses else 0, dtype=i64),
     )
 
 
@@ -569,6 +579,8 @@ def add_case(data, s, a, v, episode):
     data.values[slot] = v
     data.last_used[slot] = episode
     data.ids[slot] = cid
+    if data.uses.shape[0] > 0:  # D18: its creation is its first use
+        data.uses[slot] = 1
     meta[M_LIVE] += 1
     # A new case has the largest id: it joins the LRU order behind every case used no later.
     if episode < meta[M_USED_LB]:
@@ -614,6 +626,8 @@ def _set_last_used(data, slot, episode):
         meta[M_LRU_N] = 0
     if episode < meta[M_USED_LB]:
         meta[M_USED_LB] = episode
+    if data.uses.shape[0] > 0 and data.last_used[slot] != episode:  # D18: once per episode
+        data.uses[slot] += 1
     data.last_used[slot] = episode
 
 
@@ -712,6 +726,7 @@ class CaseBase:
     ``n_state`` and ``n_action`` are the sizes of s and a (12 and 4 for the helicopter);
     ``capacity`` the initial number of slots (it grows with :meth:`reserve`). The index
     parameters (``leaf_size``, ``min_buffer``, ``buffer_ratio``) change speed, never answers.
+    ``track_uses`` switches on the D18 use counter (:attr:`track_uses`).
 
     The properties ``states`` (n, 12), ``actions`` (n, 4), ``values`` (n,), ``last_used`` (n,)
     and ``ids`` (n,) are copies of the live cases ordered by id. Compiled kernels take
@@ -727,6 +742,7 @@ class CaseBase:
         leaf_size: int = DEFAULT_LEAF_SIZE,
         min_buffer: int = DEFAULT_MIN_BUFFER,
         buffer_ratio: int = DEFAULT_BUFFER_RATIO,
+        track_uses: bool = False,
     ):
         for name, x in (("n_state", n_state), ("n_action", n_action), ("leaf_size", leaf_size)):
             if isinstance(x, bool) or not isinstance(x, int | np.integer) or x < 1:
@@ -740,6 +756,7 @@ class CaseBase:
             leaf_size=leaf_size,
             min_buffer=min_buffer,
             buffer_ratio=buffer_ratio,
+            track_uses=bool(track_uses),
         )
 
     # ---- shape and contents -------------------------------------------------------------
@@ -797,6 +814,30 @@ class CaseBase:
     @property
     def ids(self) -> np.ndarray:
         return self._data.ids[self._live_slots()]
+
+    @property
+    def track_uses(self) -> bool:
+        """Whether the D18 use counter runs. Switching it on starts every present case at 0
+        uses (the count is of the uses since counting began); switching it off drops the counts.
+        A case base that tracks uses saves them (``uses`` in :meth:`arrays`); one that does not
+        saves the same file as before the counter existed."""
+        return self._data.uses.shape[0] > 0
+
+    @track_uses.setter
+    def track_uses(self, on: bool) -> None:
+        if not isinstance(on, bool | np.bool_):
+            raise ValueError(f"track_uses must be True or False, got {on!r}")
+        if bool(on) != self.track_uses:
+            n = self.capacity if on else 0
+            self._data = self._data._replace(uses=np.zeros(n, dtype=np.int64))
+
+    @property
+    def uses(self) -> np.ndarray:
+        """D18: per live case (by id), the number of episodes in which it was used; ValueError
+        when :attr:`track_uses` is off."""
+        if not self.track_uses:
+            raise ValueError("this case base does not count uses (track_uses is False)")
+        return self._data.uses[self._live_slots()]
 
     def slot_of(self, case_id: int) -> int:
         """The slot of the live case ``case_id`` (KeyError if there is none)."""
@@ -875,9 +916,10 @@ class CaseBase:
             leaf_size=int(meta[M_LEAF]),
             min_buffer=int(meta[M_MIN_BUF]),
             buffer_ratio=int(meta[M_RATIO]),
+            track_uses=self.track_uses,
         )
         cap = self.capacity
-        for name in _ARRAYS + ("free",):
+        for name in _ARRAYS + ("free",) + (("uses",) if self.track_uses else ()):
             getattr(new, name)[:cap] = getattr(d, name)
         new.meta[:] = meta
         new.meta[M_TREE_N] = 0
@@ -898,9 +940,12 @@ class CaseBase:
 
     # ---- equality and persistence ------------------------------------------------------
     def arrays(self) -> dict[str, np.ndarray]:
-        """The canonical content: the live cases ordered by id, and the next id."""
+        """The canonical content: the live cases ordered by id, and the next id (and ``uses``,
+        D18, only when the case base counts them)."""
         slots = self._live_slots()
         out = {name: getattr(self._data, name)[slots] for name in _ARRAYS}
+        if self.track_uses:
+            out["uses"] = self._data.uses[slots]
         out["next_id"] = np.array(self.next_id, dtype=np.int64)
         return out
 
@@ -986,16 +1031,30 @@ class CaseBase:
             raise bad("states and actions must be finite")
         if not np.all(np.isfinite(values)):
             raise bad("values must be finite")
+        uses = z.get("uses")
+        if uses is not None and (
+            uses.dtype != np.int64 or uses.shape != (n,) or (n and uses.min() < 0)
+        ):
+            raise bad(f"uses (D18) must be {n} non-negative int64 counts, got {uses.dtype} "
+                      f"{uses.shape}")  # fmt: skip
         next_id = int(z["next_id"])
         if next_id < 0 or (n and (ids[0] < 0 or np.any(np.diff(ids) <= 0) or ids[-1] >= next_id)):
             raise bad("ids must be non-negative, strictly increasing and below next_id")
-        out = cls(states.shape[1], actions.shape[1], capacity=max(n, 1), **index_options)
+        out = cls(
+            states.shape[1],
+            actions.shape[1],
+            capacity=max(n, 1),
+            track_uses=uses is not None,
+            **index_options,
+        )
         d = out._data
         d.states[:n] = states
         d.actions[:n] = actions
         d.values[:n] = values
         d.last_used[:n] = last_used
         d.ids[:n] = ids
+        if uses is not None:
+            d.uses[:n] = uses
         d.meta[M_LIVE] = n
         d.meta[M_HIGH] = n
         d.meta[M_NEXT_ID] = next_id
@@ -1004,9 +1063,18 @@ class CaseBase:
 
     @classmethod
     def from_arrays(
-        cls, states, actions, values=None, last_used=None, *, capacity: int | None = None, **kw
+        cls,
+        states,
+        actions,
+        values=None,
+        last_used=None,
+        *,
+        capacity: int | None = None,
+        uses=None,
+        **kw,
     ) -> CaseBase:
-        """A case base holding the given cases with ids 0, 1, … in order (for tests and benches)."""
+        """A case base holding the given cases with ids 0, 1, … in order (for tests and benches);
+        ``uses`` given: it counts uses (D18), starting from these counts."""
         states = np.asarray(states, dtype=np.float64)
         actions = np.asarray(actions, dtype=np.float64)
         n = states.shape[0]
@@ -1014,12 +1082,20 @@ class CaseBase:
         last_used = (
             np.zeros(n, dtype=np.int64) if last_used is None else np.asarray(last_used, np.int64)
         )
-        out = cls(states.shape[1], actions.shape[1], capacity=max(n, capacity or 1), **kw)
+        out = cls(
+            states.shape[1],
+            actions.shape[1],
+            capacity=max(n, capacity or 1),
+            track_uses=uses is not None,
+            **kw,
+        )
         d = out._data
         d.states[:n] = states
         d.actions[:n] = actions
         d.values[:n] = values
         d.last_used[:n] = last_used
+        if uses is not None:
+            d.uses[:n] = np.asarray(uses, dtype=np.int64)
         d.ids[:n] = np.arange(n)
         d.meta[M_LIVE] = n
         d.meta[M_HIGH] = n

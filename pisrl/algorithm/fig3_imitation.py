@@ -32,6 +32,10 @@ Decisions (numbered as in ``spec/pisrl.md``):
 * The case stores the *executed* action, i.e. f(s_k) clipped to [−1, 1] as the simulator clips it.
 * An episode that crashes ends at the crash (the simulator's episode end, as in D7).
 * The state s_k is the 12-value observation, unscaled (Eq. 1 on the raw vector).
+* D19 (the journal version, ``management="lfu"``): the management routine is the journal's
+  least-frequently-used removal down to η (:func:`pisrl.algorithm.fig4_management.manage_lfu`),
+  run once after each episode, as the journal's step 1 does; the in-loop call of the listing then
+  does nothing (μ is unbounded). The case base counts uses (D18) from the first episode.
 
 The **case-base policy** (:func:`policy_action`, ``policy="case_base"``) is what step 1 hands to
 step 2: in a known state (the nearest case is nearer than θ) execute the nearest case's action, in
@@ -59,7 +63,7 @@ from pisrl.algorithm.casebase import (
     nearest,
     nearest_within,
 )
-from pisrl.algorithm.fig4_management import manage
+from pisrl.algorithm.fig4_management import MANAGEMENTS, NO_LIMIT, manage, manage_lfu
 from pisrl.sim.helicopter import (
     ACTION_SIZE,
     EPISODE_STEPS,
@@ -261,8 +265,15 @@ class ImitationConfig:
     """maxEpisodeLength."""
     full_altitude: bool = False
     """The simulator's optional altitude crash test."""
+    management: str = "fig4"
+    """The management routine: ``"fig4"`` (Fig. 4 with μ, φ and D1, after every addition) or
+    ``"lfu"`` (D19: least-frequently-used removal down to ``eta`` after every episode)."""
+    eta: int | None = None
+    """η, the case base's maximum size under ``management="lfu"`` (the journal's Eq. 6); must be
+    None with ``"fig4"``."""
 
     def __post_init__(self):
+        check_management("ImitationConfig", self.management, self.eta)
         if not (np.isfinite(self.theta) and self.theta > 0):
             raise ValueError(f"theta must be a positive number, got {self.theta!r}")
         if self.max_episodes < 1 or self.min_new_cases < 0 or self.mu < 1 or self.phi < 0:
@@ -272,6 +283,23 @@ class ImitationConfig:
             )
         if not 1 <= self.steps <= EPISODE_STEPS:
             raise ValueError(f"steps must be in [1, {EPISODE_STEPS}], got {self.steps}")
+
+
+def check_management(owner: str, management, eta) -> None:
+    """``ValueError`` naming ``owner``'s field unless (management, eta) is ("fig4", None) or
+    ("lfu", an integer ≥ 1)."""
+    if management not in MANAGEMENTS:
+        raise ValueError(f"{owner}.management must be one of {MANAGEMENTS}, got {management!r}")
+    if management == "lfu":
+        if isinstance(eta, bool) or not isinstance(eta, int | np.integer) or eta < 1:
+            raise ValueError(
+                f"{owner}.eta must be an integer >= 1 with management='lfu', got {eta!r}"
+            )
+    elif eta is not None:
+        raise ValueError(
+            f"{owner}.eta must be None with management='fig4' (Fig. 4 bounds the case base by "
+            f"mu), got {eta!r}"
+        )
 
 
 class ImitationHistory(NamedTuple):
@@ -326,13 +354,19 @@ def imitate(
     Starts from ``case_base`` (default: Fig. 3 (1), CB = ∅; a given case base is changed in
     place). Episode e (0, 1, …) draws its gust normals as ``rng.standard_normal((steps, 6))``.
     Stops by D3 (see :class:`ImitationConfig`). ``on_episode(row)`` is called after every episode
-    with (added, return, crashed, steps, size, teacher_fraction).
+    with (added, return, crashed, steps, size, teacher_fraction). With ``management="lfu"`` the
+    case base counts uses (D18; switched on for a given case base that does not) and D19 runs
+    after every episode.
     """
     if not isinstance(rng, np.random.Generator):
         raise TypeError(f"rng must be a numpy.random.Generator, got {type(rng).__name__}")
     start = time.perf_counter()
     wind = as_wind(config.wind)
     cb = CaseBase() if case_base is None else case_base  # Fig. 3 (1): CB = ∅
+    lfu = config.management == "lfu"
+    if lfu:
+        cb.track_uses = True  # D18 (a case base that already counts keeps its counts)
+    mu = NO_LIMIT if lfu else config.mu  # D19: no management inside the episode
     rows = []
     stopped_by = "max_episodes"
     zeros = np.zeros((1, 6))
@@ -349,11 +383,13 @@ def imitate(
             config.noise,
             config.steps,
             episode,
-            config.mu,
+            mu,
             config.phi,
             config.hard_cap,
             config.full_altitude,
         )
+        if lfu:  # D19: least-frequently-used removal down to η, after the episode
+            manage_lfu(cb.data, config.eta)
         rows.append((added, ret, crashed, steps, case_count(cb.data), added / steps))
         if on_episode is not None:
             on_episode(rows[-1])

@@ -58,6 +58,16 @@ Decisions (D1–D8 are in ``../shared/spec/pisrl.md``; D9–D17 are added here):
   the ``"step1"`` seed child — the first child, as in :func:`pisrl.experiments.step1.run`, so a step-1
   unit run with the same seed gives the same case base.
 
+The journal version (options; the defaults are the conference listing above):
+
+* D19 — ``eta`` ≥ 0 (``management="lfu"``): after each addition of (d) the management routine is
+  the journal's least-frequently-used removal down to η
+  (:func:`pisrl.algorithm.fig4_management.manage_lfu`, with the D18 use counts) instead of
+  Fig. 4; −1 (the default) is Fig. 4 with μ, φ and D1.
+* D20 — ``Theta_relative`` (in the configuration): :func:`learning_episode` passes the kernel
+  Θ = ``Theta_relative`` · |maxTotalRwEpisode|, the best return before the episode, so Θ moves
+  with the best episode as in the journal (5 %).
+
 The harness that runs this episode after episode (configuration, budget, checkpoints, the
 final evaluation) is :mod:`pisrl.experiments.step2`.
 """
@@ -139,6 +149,7 @@ def improvement_episode(
     ep_reward,
     ep_slot,
     ep_id,
+    eta=-1,
 ):
     """One episode of Fig. 6 on the case base ``data`` (changed in place by (d)).
 
@@ -152,7 +163,8 @@ def improvement_episode(
     Per-step records (n rows, filled up to the episode's length): ``ep_obs`` s_k, ``ep_state``
     the recorded case's state, ``ep_mean`` the action before noise (the case's, or the teacher's),
     ``ep_action`` the executed (clipped) a_k, ``ep_value`` the case's V, ``ep_reward`` r_k,
-    ``ep_slot`` / ``ep_id`` the stored case's identity (−1: a new case).
+    ``ep_slot`` / ``ep_id`` the stored case's identity (−1: a new case). ``eta`` ≥ 0: D19's
+    removal down to η replaces Fig. 4 (the case base must count uses, D18).
 
     Returns ``(steps, crashed, total_reward, max_total_reward, teacher_steps, updated,
     replaced, added, deleted)``.
@@ -233,7 +245,10 @@ def improvement_episode(
             else:  # CB := CB ∪ cᵢ (D14 when u was deleted earlier in this loop)
                 add_case(data, ep_state[i], ep_action[i], ep_value[i], episode)
                 added += 1
-                deleted += management.manage(data, episode, mu, phi, hard_cap)  # Fig. 4, D1
+                if eta >= 0:  # D19: least-frequently-used removal down to η
+                    deleted += management.manage_lfu(data, eta)
+                else:
+                    deleted += management.manage(data, episode, mu, phi, hard_cap)  # Fig. 4, D1
     return (
         steps,
         crashed,
@@ -314,13 +329,17 @@ def learning_episode(
     buffers = EpisodeBuffers(n) if buffers is None else buffers
     case_base.reserve(n + 1)
     wind = helicopter.as_wind(config.mdp) if wind is None else wind
+    lfu = config.management == "lfu"
+    if lfu and not case_base.track_uses:
+        raise ValueError("management='lfu' needs a case base that counts uses (track_uses=True)")
+    Theta = theta_threshold(config, max_total_reward)
     out = improvement_episode(
         case_base.data,
         config.theta,
         config.sigma_vector,
         config.noise == "per_episode",
         config.safety,
-        config.Theta,
+        Theta,
         config.gamma,
         config.gamma_mc,
         config.alpha,
@@ -334,5 +353,14 @@ def learning_episode(
         explore,
         config.full_altitude,
         *buffers.args(),
+        int(config.eta) if lfu else -1,
     )
     return EpisodeOutcome(out)
+
+
+def theta_threshold(config: ImprovementConfig, max_total_reward: float) -> float:
+    """Θ of test (d) for an episode that starts with the best return ``max_total_reward``:
+    ``config.Theta``, or D20's ``config.Theta_relative`` · |maxTotalRwEpisode|."""
+    if config.Theta_relative is None:
+        return float(config.Theta)
+    return float(config.Theta_relative) * abs(float(max_total_reward))

@@ -4,7 +4,13 @@
 (:func:`pisrl.algorithm.fig3_imitation.imitate`), then the Fig. 7 evaluations of the teacher, the
 case-base policy and the pure case-base policy on the same gusts, and the per-case rewards of
 Fig. 8. :func:`theta_sweep` and :func:`distance_scale` are the θ procedure
-(``replication/procedures/step1_theta.py``).
+(``replication/procedures/step1_theta.py``); the journal version's procedures for θ (Eq. 5) and η
+(Eq. 6) are in :mod:`pisrl.experiments.procedures`.
+
+``management="lfu"`` with ``eta`` runs step 1 with the journal's least-frequently-used removal
+(D18, D19 in :mod:`pisrl.algorithm.fig4_management`); the saved case base then carries its use
+counts. At the default (``"fig4"``) the configuration's dictionary, and so every file of a run,
+is what it was before the option existed.
 """
 
 from __future__ import annotations
@@ -16,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from pisrl.algorithm.casebase import CaseBase
-from pisrl.algorithm.fig3_imitation import ImitationConfig, imitate
+from pisrl.algorithm.fig3_imitation import ImitationConfig, check_management, imitate
 from pisrl.experiments import storage
 from pisrl.experiments.evaluation import (
     Evaluation,
@@ -88,6 +94,14 @@ class Step1Config:
     """Episodes of each evaluation (teacher, case base, pure case base; the paper: 100)."""
     steps: int = EPISODE_STEPS
     """Steps per episode."""
+    management: str = "fig4"
+    """``"fig4"`` (Fig. 4 with μ, φ, D1) or ``"lfu"`` (D19, the journal's removal down to η)."""
+    eta: int | None = None
+    """η of ``management="lfu"`` (the journal's Eq. 6; :data:`pisrl.experiments.procedures.ETA`
+    is the published 49 735); None with ``"fig4"``."""
+
+    def __post_init__(self):
+        check_management("Step1Config", self.management, self.eta)
 
     def imitation(self) -> ImitationConfig:
         return ImitationConfig(
@@ -99,10 +113,18 @@ class Step1Config:
             hard_cap=self.hard_cap,
             wind=self.mdp,
             steps=self.steps,
+            management=self.management,
+            eta=self.eta,
         )
 
     def to_dict(self) -> dict:
-        return asdict(self)
+        """JSON types; the journal options (``management``, ``eta``) only when they are not at
+        their defaults, so that a default run's ``result.json`` keeps its bytes."""
+        out = asdict(self)
+        for name, default in _OPTION_DEFAULTS.items():
+            if out[name] == default:
+                del out[name]
+        return out
 
     @classmethod
     def from_dict(cls, d) -> Step1Config:
@@ -111,6 +133,10 @@ class Step1Config:
         if unknown:
             raise ValueError(f"unknown Step1Config parameters {unknown}; known: {sorted(known)}")
         return cls(**d)
+
+
+#: Fields added with the journal options: left out of :meth:`Step1Config.to_dict` at these values.
+_OPTION_DEFAULTS = {"management": "fig4", "eta": None}
 
 
 def step1_case_base(

@@ -17,6 +17,19 @@ The learning run (:func:`run`) is a resumable unit; its random numbers come from
 
 Every learning episode draws its full (6000, ·) blocks whatever its length or variant, so two
 configurations run with one seed see the same gusts (common random numbers).
+
+The journal version's differences are options of :class:`ImprovementConfig` (their defaults are
+the conference version, and at the defaults ``to_dict`` and every file are what they were before
+the options existed):
+
+* ``management="lfu"`` with ``eta``: D19, least-frequently-used removal down to η after each
+  addition of Fig. 6 (d), with the D18 use counts (switched on for the initial case base, which
+  keeps the counts it carries; a case base without counts starts every case at 0). Without an
+  initial case base, step 1 (D17) then runs with the same ``management`` and ``eta`` (D21).
+* ``Theta_relative``: D20, Θ = ``Theta_relative`` · |maxTotalRwEpisode| for each episode's test
+  (d), the best return before that episode: Θ moves with the best episode (the journal: 5 %).
+  ``Theta`` is then unused. With ``max_reward_start="zero"`` it is 0 and, since every return is
+  negative, no episode ever updates: the relative Θ needs D6.
 """
 
 from __future__ import annotations
@@ -33,6 +46,7 @@ import numpy as np
 
 from pisrl.algorithm import fig5_montecarlo as montecarlo
 from pisrl.algorithm.casebase import CaseBase
+from pisrl.algorithm.fig3_imitation import check_management
 from pisrl.algorithm.fig6_improvement import EpisodeBuffers, learning_episode
 from pisrl.experiments import step1, storage
 from pisrl.experiments.evaluation import evaluate
@@ -96,6 +110,12 @@ class ImprovementConfig:
     """Learning episodes between checkpoints (about 10 s of work at full speed)."""
     eval_episodes: int = 100
     """Fresh seeded episodes of the final greedy case-base policy: the paper's count for Fig. 7."""
+    management: str = "fig4"
+    """``"fig4"`` (Fig. 4 with μ, φ and D1) or ``"lfu"`` (D19, the journal's removal down to η)."""
+    eta: int | None = None
+    """η of ``management="lfu"`` (the journal's Eq. 6, published 49 735); None with "fig4"."""
+    Theta_relative: float | None = None
+    """D20: Θ as a fraction of |maxTotalRwEpisode| (the journal: 0.05), or None for ``Theta``."""
 
     def __post_init__(self):
         def bad(name, allowed, value):
@@ -161,6 +181,11 @@ class ImprovementConfig:
         object.__setattr__(self, "full_altitude", bool(self.full_altitude))
         integer("checkpoint_every", 1)
         integer("eval_episodes", 1)
+        check_management("ImprovementConfig", self.management, self.eta)
+        if self.eta is not None:
+            object.__setattr__(self, "eta", int(self.eta))
+        if self.Theta_relative is not None:
+            real("Theta_relative", 0.0, 1.0)
         if self.budget_steps < (self.mc_episodes + 1) * EPISODE_STEPS:
             bad(
                 "budget_steps",
@@ -178,10 +203,15 @@ class ImprovementConfig:
         return dataclasses.replace(self, **changes)
 
     def to_dict(self) -> dict[str, Any]:
-        """JSON types only (σ as a number or a list of 4)."""
+        """JSON types only (σ as a number or a list of 4). The journal options (``management``,
+        ``eta``, ``Theta_relative``) appear only when they are not at their defaults, so that a
+        default run's identity and files keep their bytes."""
         out = dataclasses.asdict(self)
         if isinstance(out["sigma"], tuple):
             out["sigma"] = list(out["sigma"])
+        for name, default in _OPTION_DEFAULTS.items():
+            if out[name] == default:
+                del out[name]
         return out
 
     @classmethod
@@ -193,6 +223,11 @@ class ImprovementConfig:
                 f"unknown ImprovementConfig parameters {unknown}; known: {sorted(names)}"
             )
         return cls(**d)
+
+
+#: Fields added with the journal options: left out of :meth:`ImprovementConfig.to_dict` at these
+#: values (the conference version).
+_OPTION_DEFAULTS = {"management": "fig4", "eta": None, "Theta_relative": None}
 
 
 #: The named configurations of issue 4 as changes to the defaults (JSON): a unit per name.
@@ -288,7 +323,12 @@ def _check_identity(path: Path, saved: dict, identity: dict) -> None:
 
 
 def _step1_case_base(config: ImprovementConfig, rng: np.random.Generator) -> CaseBase:
-    """Step 1 (Fig. 3) with step 1's defaults and this run's θ and MDP (D17)."""
+    """Step 1 (Fig. 3) with step 1's defaults and this run's θ and MDP (D17), and this run's
+    management when it is the journal's (D21)."""
+    if config.management == "lfu":
+        return step1.step1_case_base(
+            rng, theta=config.theta, mdp=config.mdp, management="lfu", eta=config.eta
+        )
     return step1.step1_case_base(rng, theta=config.theta, mdp=config.mdp)
 
 
@@ -369,6 +409,8 @@ def run(
             cb = _step1_case_base(config, rngs["step1"])
         else:
             cb = initial_case_base.copy()
+        if config.management == "lfu":
+            cb.track_uses = True  # D18 (counts the initial case base carries are kept)
         cb.save(out_dir / "initial_case_base.npz")  # step 2's start, for Figs. 9/11 and the eval
         initial_size = len(cb)
         first = int(cb.last_used.max()) + 1 if len(cb) else 0  # D12
