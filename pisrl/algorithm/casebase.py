@@ -953,6 +953,8 @@ class CaseBase:
         if not isinstance(other, CaseBase):
             return NotImplemented
         a, b = self.arrays(), other.arrays()
+        if a.keys() != b.keys():  # one counts uses (D18), the other does not
+            return False
         return all(
             a[k].shape == b[k].shape
             and a[k].dtype == b[k].dtype

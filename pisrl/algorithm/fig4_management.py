@@ -161,8 +161,10 @@ def manage_lfu(data, eta):
         for slot in range(meta[M_HIGH]):
             if ids[slot] < 0:
                 continue
-            if best < 0 or uses[slot] < uses[best] or (
-                uses[slot] == uses[best] and ids[slot] < ids[best]
+            if (
+                best < 0
+                or uses[slot] < uses[best]
+                or (uses[slot] == uses[best] and ids[slot] < ids[best])
             ):
                 best = slot
         delete_slot(data, best)

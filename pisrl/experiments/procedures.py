@@ -167,3 +167,36 @@ def journal_step2(sigma: float, **overrides):
         **overrides,
     }
     return ImprovementConfig(**fields)
+
+
+def main(argv=None) -> None:
+    """``python -m pisrl.experiments.procedures [--seed S] [--others M] [--mdp NAME]``: θ by
+    Eq. 5 and η by Eq. 6 on the simulator beside the published values, and η for the first
+    1, 2, 5, … of the m other executions (η grows with m: it is a maximum over them)."""
+    import argparse
+
+    parser = argparse.ArgumentParser(prog="python -m pisrl.experiments.procedures")
+    parser.add_argument("--seed", type=int, default=2012)
+    parser.add_argument("--others", type=int, default=100, help="m, executions besides the first")
+    parser.add_argument("--mdp", default="2009-1")
+    args = parser.parse_args(argv)
+    traj = baseline_trajectories(args.seed, args.others + 1, mdp=args.mdp)
+    ref, rest = traj[0], traj[1:]
+    theta = theta_eq5(ref)
+    each = np.array([theta_eq5(t) for t in traj])
+    print(f"baseline on {args.mdp}, seed {args.seed}: 1 reference + m = {args.others} executions")
+    print(
+        f"Eq. 5  θ = {theta:.4f} (reference execution); over all {len(traj)} executions: mean "
+        f"{each.mean():.4f}, min {each.min():.4f}, max {each.max():.4f}; published {THETA}"
+    )
+    print(f"Eq. 6  η (published {ETA}), n = {ref.shape[0]}:")
+    print("       m    η at Eq. 5's θ    η at θ = 0.3    mean max_j d(s_0i, s_ji)")
+    for m in sorted({k for k in (1, 2, 5, 10, 20, 50, 100, 200, 500) if k <= args.others}
+                    | {args.others}):  # fmt: skip
+        spread = np.sqrt(((rest[:m] - ref[None]) ** 2).sum(axis=2)).max(axis=0)
+        print(f"    {m:4d}    {eta_eq6(ref, rest[:m], theta):14d}    "
+              f"{eta_eq6(ref, rest[:m], THETA):12d}    {spread.mean():.4f}")  # fmt: skip
+
+
+if __name__ == "__main__":
+    main()
