@@ -12,7 +12,8 @@ Here caseBaseMaxSize is μ, and t(c) = episode − last_used(c), with "used" as 
 case was the nearest case within θ at some step, or was created or replaced, in that episode).
 
 * **The figure, not the prose.** The prose calls this "remove the least frequently used elements";
-  the figure counts *episodes since visited*. We follow the figure: there is no use counter.
+  the figure counts *episodes since visited*. We follow the figure: Fig. 4 reads no use counter
+  (the journal version's least-frequently-used removal is the option D19 below).
 * **D1, the hard cap.** The listing alone does not bound ‖CB‖ (when every case was used within the
   last φ episodes, step 4 deletes nothing). With ``hard_cap=True`` (the default), if ‖CB‖ is still
   above μ after step 4, the least recently used cases are deleted (ties: the oldest, i.e. the
