@@ -362,6 +362,14 @@ def test_bad_journal_options_are_refused_by_name(changes, field):
             imitation.ImitationConfig(**changes)
 
 
+def test_a_numpy_eta_becomes_a_json_integer():
+    for config in (
+        ImprovementConfig(management="lfu", eta=np.int64(9)),
+        step1.Step1Config(management="lfu", eta=np.int64(9)),
+    ):
+        assert json.loads(json.dumps(config.to_dict()))["eta"] == 9
+
+
 def test_the_journal_configurations_hold_the_published_values():
     s1 = procedures.journal_step1()
     assert (s1.theta, s1.management, s1.eta) == (0.3, "lfu", 49_735)

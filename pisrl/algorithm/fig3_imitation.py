@@ -274,6 +274,8 @@ class ImitationConfig:
 
     def __post_init__(self):
         check_management("ImitationConfig", self.management, self.eta)
+        if self.eta is not None:
+            object.__setattr__(self, "eta", int(self.eta))
         if not (np.isfinite(self.theta) and self.theta > 0):
             raise ValueError(f"theta must be a positive number, got {self.theta!r}")
         if self.max_episodes < 1 or self.min_new_cases < 0 or self.mu < 1 or self.phi < 0:

@@ -102,6 +102,8 @@ class Step1Config:
 
     def __post_init__(self):
         check_management("Step1Config", self.management, self.eta)
+        if self.eta is not None:
+            object.__setattr__(self, "eta", int(self.eta))
 
     def imitation(self) -> ImitationConfig:
         return ImitationConfig(
