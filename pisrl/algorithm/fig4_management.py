@@ -19,13 +19,13 @@ case was the nearest case within θ at some step, or was created or replaced, in
   above μ after step 4, the least recently used cases are deleted (ties: the oldest, i.e. the
   smallest id, first) until ‖CB‖ = μ. ``hard_cap=False`` is the literal listing.
 
-:func:`manage` is compiled and works on :class:`~pisrl.algorithm.casebase.CaseBaseData`, so that the kernels
-of Fig. 3 and Fig. 6 call it after every addition; :func:`manage_case_base` wraps it for Python.
+:func:`manage` is compiled and works on :class:`~pisrl.algorithm.casebase.CaseBaseData`, so that
+the kernels of Fig. 3 and Fig. 6 call it after every addition; :func:`manage_case_base` wraps it
+for Python.
 
-The journal version (an option; Fig. 4 with φ stays the default)
------------------------------------------------------------------
-The journal version of PI-SRL replaces Fig. 4 by a size bound η and least-frequently-used
-removal, with no φ. Two decisions make it precise:
+**The journal version** (an option; Fig. 4 with φ stays the default). The journal version of
+PI-SRL replaces Fig. 4 by a size bound η and least-frequently-used removal, with no φ. Two
+decisions make it precise:
 
 * **D18, frequency of use.** The frequency of use of a case is the number of distinct episodes
   in which it was used in the D2 sense (it was the nearest case within θ at some step, or it was
@@ -131,7 +131,8 @@ def manage(data, episode, mu, phi, hard_cap):
 
 
 def manage_case_base(case_base: CaseBase, episode: int, management: Management) -> int:
-    """Fig. 4 on a :class:`~pisrl.algorithm.casebase.CaseBase`; returns the number of cases deleted."""
+    """Fig. 4 on a :class:`~pisrl.algorithm.casebase.CaseBase`; returns the number of cases
+    deleted."""
     return int(
         manage(
             case_base.data,

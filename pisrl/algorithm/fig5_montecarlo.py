@@ -11,7 +11,7 @@ The listing (paper, Fig. 5)::
                append R to Returns(s);  v ← average(Returns(s))
     4. Return CB
 
-The policy π is the case base's own (``../shared/spec/pisrl.md``, Fig. 5): in a *known* state (the
+The policy π is the case base's own (``docs/figures/fig05.md``): in a *known* state (the
 nearest case is nearer than θ, Eq. 1) the nearest case's action, without noise; in an *unknown*
 state the teacher f(s); nothing is added. A case *appears* in an episode when it is the nearest
 case within θ at some step; its first such step is its first visit (D2 marks it used). The return
@@ -19,16 +19,17 @@ is the undiscounted sum of the rewards from that step to the end of the episode,
 reward included (the task is undiscounted), or the γ_MC-discounted sum when ``gamma_mc < 1``.
 Cases never visited get V = 0 and are reported (``visits == 0``).
 
-Decisions (numbered in ``../shared/spec/pisrl.md``; D9+ are this module's and ``improvement``'s):
+Decisions (numbered in ``docs/decisions.md``):
 
 * D2 — a case visited in an MC episode is marked used in that episode (``mark=True``); the
   evaluation of a finished case base uses ``mark=False`` and changes nothing.
 * D12 — the Monte Carlo episodes are episodes of step 2: they are numbered after the last episode
   of step 1 and their simulator steps count against step 2's budget (``improvement``).
 
-:func:`cb_policy_episode` flies the same greedy policy as :func:`pisrl.algorithm.fig3_imitation.policy_episode`
-(``policy="case_base"``) with Fig. 5's visit bookkeeping added; ``tests/test_montecarlo.py`` proves
-that both give the same returns. Evaluations of a case base use :func:`pisrl.experiments.evaluation.evaluate`.
+:func:`cb_policy_episode` flies the same greedy policy as
+:func:`pisrl.algorithm.fig3_imitation.policy_episode` (``policy="case_base"``) with Fig. 5's visit
+bookkeeping added; ``tests/test_montecarlo.py`` proves that both give the same returns. Evaluations
+of a case base use :func:`pisrl.experiments.evaluation.evaluate`.
 """
 
 from __future__ import annotations
@@ -58,10 +59,10 @@ def cb_policy_episode(
 ):
     """One episode of the case base's greedy policy π (Fig. 5's "generate an episode using π").
 
-    ``data`` a :class:`~pisrl.algorithm.casebase.CaseBaseData`; ``gusts`` (n, 6) standard normals, one row
-    per control step (n ≤ 6000 is the episode length); ``episode`` the episode number for D2 when
-    ``mark``. Outputs: ``first_step`` (C,) int64 — must hold −1 for every slot on entry; the first
-    step at which each slot was the nearest case within θ is written there — ``visited`` (n,)
+    ``data`` a :class:`~pisrl.algorithm.casebase.CaseBaseData`; ``gusts`` (n, 6) standard normals,
+    one row per control step (n ≤ 6000 is the episode length); ``episode`` the episode number for D2
+    when ``mark``. Outputs: ``first_step`` (C,) int64 — must hold −1 for every slot on entry; the
+    first step at which each slot was the nearest case within θ is written there — ``visited`` (n,)
     int64, the visited slots in order of first visit, ``rewards`` (n,) the reward of each step.
     Returns ``(steps, crashed, n_visited, teacher_steps)``.
     """
@@ -120,7 +121,7 @@ class MonteCarloResult(NamedTuple):
 
     ``ids`` (n,), ``values`` (n,) V(c) = mean(Returns(c)) (0 if never visited), ``visits`` (n,)
     the number of episodes in which c appeared, ``first_visit_mean`` (n,) the mean step of its
-    first visit (NaN if never visited — the "clock" diagnostic of issue 4), ``returns`` (E,),
+    first visit (NaN if never visited — the "clock" diagnostic of step 2), ``returns`` (E,),
     ``steps`` (E,), ``crashed`` (E,), ``teacher_fraction`` (E,) per episode.
     """
 

@@ -28,8 +28,10 @@ Decision D22 (what the equations leave open, the procedures decide):
   contributes 0.
 * Eq. 6 uses θ as given (the published procedure takes Eq. 5's θ; the experiment runs the
   published θ = 0.3 and η = 49 735, so :func:`baseline_parameters` reports η at both θ).
-* The executions are independent seeded gust sequences (:func:`~pisrl.experiments.evaluation.
-  episode_normals`): without gusts every execution from the same start is the same and η = n.
+* The executions fly independent seeded gust sequences
+  (:func:`~pisrl.experiments.evaluation.episode_normals`): without gusts every execution from the
+  same start is the same and η = n. The journal gives no m; η grows with m (a maximum over the
+  executions), so :func:`main` reports it for several m.
 """
 
 from __future__ import annotations

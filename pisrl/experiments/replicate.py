@@ -1,21 +1,22 @@
 """The whole replication from one command: compute every result, draw every figure, write the table.
 
-Usage::
+Usage (``python -m pisrl.experiments.replicate`` followed by)::
 
-    python -m pisrl.experiments.replicate                      # the paper profile → paper_figures/
-    python -m pisrl.experiments.replicate --profile smoke      # tiny budgets, → .pisrl-cache/figures-smoke/
-    python -m pisrl.experiments.replicate --figures 7,10       # only what Figures 7 and 10 need
-    python -m pisrl.experiments.replicate --only-draw          # redraw from saved results (seconds)
-    python -m pisrl.experiments.replicate --jobs 2             # worker processes (default: one per CPU)
-    python -m pisrl.experiments.replicate --scheduler tcp://127.0.0.1:8786   # an existing Dask scheduler
-    python -m pisrl.experiments.replicate --list               # the plan: units, keys, done or not
+    (no option)                         # the paper profile → paper_figures/
+    --profile smoke                     # tiny budgets, → .pisrl-cache/figures-smoke/
+    --figures 7,10                      # only what Figures 7 and 10 need
+    --only-draw                         # redraw from saved results (seconds)
+    --jobs 2                            # worker processes (default: one per CPU)
+    --scheduler tcp://127.0.0.1:8786    # an existing Dask scheduler
+    --list                              # the plan: units, keys, done or not
 
-Two steps. **Compute**: the plan's units (:mod:`pisrl.experiments.pipeline`) that are missing or out of date
-are run and saved in the cache (``.pisrl-cache/`` or ``--cache``). **Draw**: every selected
+Two steps. **Compute**: the plan's units (:mod:`pisrl.experiments.pipeline`) that are missing or out
+of date are run and saved in the cache (``.pisrl-cache/`` or ``--cache``). **Draw**: every selected
 ``replication/*.py`` script runs as plain Python in a subprocess with ``PISRL_RESULTS`` (the
 plan's index) and ``PISRL_OUT`` (the output folder) in its environment, reads the saved results
-and writes its PNG, data and manifest; then :mod:`pisrl.experiments.report` writes ``REPLICATION.md`` and
-``replication.csv``. Run from the repository root (the scripts are found in ``./replication``).
+and writes its PNG, data and manifest; then :mod:`pisrl.experiments.report` writes
+``REPLICATION.md`` and ``replication.csv``. Run from the repository root (the scripts are found in
+``./replication``).
 
 The plan of a profile is built from the modules that exist: a learner that is not in the package
 yet simply has no units, and the table says so.
@@ -35,7 +36,7 @@ import tempfile
 import time
 from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -68,12 +69,12 @@ class Profile:
     budget_steps: int
     """simulator steps of every learning run (the competition's 6 000 000)"""
     step1: dict = field(default_factory=dict)
-    """overrides of :class:`pisrl.experiments.step1.Step1Config` (issue 3's defaults otherwise)"""
+    """overrides of :class:`pisrl.experiments.step1.Step1Config` (its defaults otherwise)"""
     step2: dict = field(default_factory=dict)
     """overrides of :class:`pisrl.experiments.step2.ImprovementConfig` shared by every variant"""
     step2_variants: tuple[str, ...] = ("literal", "variant", "literal-nosafety", "variant-nosafety")
-    """named step-2 configurations (:func:`pisrl.experiments.step2.variant`): Fig. 10 draws the first
-    two; the ``-nosafety`` ones are the safety ablation of the table"""
+    """named step-2 configurations (:func:`pisrl.experiments.step2.variant`): Fig. 10 draws the
+    first two; the ``-nosafety`` ones are the safety ablation of the table"""
     step2_seeds: int | None = None
     """replicates of the step-2 learners (None: ``seeds``); one step-2 run costs 1–3 minutes"""
     ablation_seeds: int = 3
@@ -93,38 +94,33 @@ class Profile:
 
 ALL_MDPS = tuple(f"{y}-{i}" for y in (2009, 2008) for i in range(10))
 
+#: The paper's scale.
+PAPER = Profile(
+    name="paper",
+    description="the paper's scale: 100-episode evaluations, 6 000 000-step learning runs, "
+    "10 seeds per learner (the first 2 drawn in Fig. 10), 5 per ablation and 3 per other MDP",
+    eval_episodes=100,
+    baseline_mdps=ALL_MDPS,
+    seeds=10,
+    curve_runs=2,
+    budget_steps=6_000_000,
+    ablation_seeds=5,
+    mdp_seeds=3,
+    step1={"eval_episodes": 100},
+    step2={"budget_steps": 6_000_000, "eval_episodes": 100},
+    evolution={"budget_steps": 6_000_000, "eval_episodes": 100, "final_episodes": 100},
+)
+
 PROFILES = {
-    "paper": Profile(
-        name="paper",
-        description="the paper's scale: 100-episode evaluations, 6 000 000-step learning runs, "
-        "10 seeds per learner but 4 for PI-SRL's step 2 (the first 2 drawn in Fig. 10), 2 per "
-        "ablation and 1 per other MDP: what fits in well under an hour on two cores",
-        eval_episodes=100,
-        baseline_mdps=ALL_MDPS,
-        seeds=10,
-        curve_runs=2,
-        budget_steps=6_000_000,
-        step2_seeds=4,
-        ablation_seeds=2,
-        mdp_seeds=1,
-        step1={"eval_episodes": 100},
-        step2={"budget_steps": 6_000_000, "eval_episodes": 100},
-        evolution={"budget_steps": 6_000_000, "eval_episodes": 100, "final_episodes": 100},
-    ),
-    "quick": Profile(
+    "paper": PAPER,
+    "quick": replace(
+        PAPER,
         name="quick",
         description="the paper profile's figures and budgets with 3 seeds per learner, 1 per "
         "ablation and per other MDP: a first look in a few minutes on two cores",
-        eval_episodes=100,
-        baseline_mdps=ALL_MDPS,
         seeds=3,
-        curve_runs=2,
-        budget_steps=6_000_000,
         ablation_seeds=1,
         mdp_seeds=1,
-        step1={"eval_episodes": 100},
-        step2={"budget_steps": 6_000_000, "eval_episodes": 100},
-        evolution={"budget_steps": 6_000_000, "eval_episodes": 100, "final_episodes": 100},
         default_out="figures-quick",  # relative to the cache folder
     ),
     "smoke": Profile(
@@ -191,7 +187,7 @@ def compute_baseline(config: dict, seed: int, out_dir: Path, inputs: dict, progr
 
 
 def compute_step1(config: dict, seed: int, out_dir: Path, inputs: dict, progress) -> None:
-    """Step 1 (Fig. 3) and its evaluations: :func:`pisrl.experiments.step1.run` (issue 3)."""
+    """Step 1 (Fig. 3) and its evaluations: :func:`pisrl.experiments.step1.run`."""
 
     from pisrl.experiments import step1
 
@@ -199,7 +195,7 @@ def compute_step1(config: dict, seed: int, out_dir: Path, inputs: dict, progress
 
 
 def compute_evolution(config: dict, seed: int, out_dir: Path, inputs: dict, progress) -> None:
-    """Fig. 10's comparator: one run of :func:`pisrl.comparators.evolution.run` (issue 6)."""
+    """Fig. 10's comparator: one run of :func:`pisrl.comparators.evolution.run`."""
     from pisrl.comparators import evolution
 
     evolution.run(evolution.EvolutionConfig.from_dict(config), seed, out_dir, progress=progress)
@@ -334,7 +330,7 @@ def plan_units(profile: Profile, root_seed: int) -> list[Unit]:
                         root_seed,
                         inputs=(f"step1/seed-{r}",) if has_step1 else (),
                         cost=base.budget_steps + eval_cost,
-                        # every variant of replicate r flies the same gusts (issue 4's CRN)
+                        # every variant of replicate r flies the same gusts (common random numbers)
                         seed_name=f"step2/seed-{r}",
                     )
                 )
@@ -666,10 +662,11 @@ def main(argv: Sequence[str] | None = None) -> int:
             state = "done" if plan.is_complete(n) else "to do"
             _say(f"{state:6} {n:34} {plan.keys[n]}  {plan.folder(n).relative_to(plan.cache)}")
         cost = estimate(plan, wanted, opts.jobs)
-        _say(
+        print(  # on stderr: stdout is the list, a line per unit
             f"to compute: {cost['units']} unit(s), {cost['steps']:.3g} simulator steps, about "
             f"{pipeline.format_duration(cost['work_s'])} of work, "
-            f"{pipeline.format_duration(cost['wall_s'])} on {opts.jobs} worker(s) (estimate)"
+            f"{pipeline.format_duration(cost['wall_s'])} on {opts.jobs} worker(s) (estimate)",
+            file=sys.stderr,
         )
         return 0
 

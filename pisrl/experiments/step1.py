@@ -39,7 +39,7 @@ from pisrl.sim.helicopter import ACTION_SIZE, EPISODE_STEPS, OBS_SIZE
 #: policy never crashed and lost at most 5 % of the teacher's mean return (0.141: −2.3 %, no
 #: crash; the next candidate, 0.2, lost 5.2 %).
 THETA = ImitationConfig.theta
-#: μ: the largest case base whose retrieval the bench measures (≤ 10 µs per step, issue 3). At
+#: μ: the largest case base whose retrieval the bench measures (≤ 10 µs per step). At
 #: θ = :data:`THETA` the case base grows past μ once within the budget (near episode 70); Fig. 4
 #: then deletes every case unused for more than φ episodes (about half of them) and it regrows.
 MU = ImitationConfig.mu

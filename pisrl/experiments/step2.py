@@ -26,7 +26,7 @@ the options existed):
   addition of Fig. 6 (d), with the D18 use counts (switched on for the initial case base, which
   keeps the counts it carries; a case base without counts starts every case at 0). Without an
   initial case base, step 1 (D17) then runs with the same ``management`` and ``eta`` (D21).
-* ``Theta_relative``: D20, Θ = ``Theta_relative`` · |maxTotalRwEpisode| for each episode's test
+* ``Theta_relative``: D20, Θ = ``Theta_relative`` · ``|maxTotalRwEpisode|`` for each episode's test
   (d), the best return before that episode: Θ moves with the best episode (the journal: 5 %).
   ``Theta`` is then unused. With ``max_reward_start="zero"`` it is 0 and, since every return is
   negative, no episode ever updates: the relative Θ needs D6.
@@ -105,7 +105,7 @@ class ImprovementConfig:
     mdp: str = "2009-1"
     """The environment (a name for :func:`pisrl.sim.helicopter.as_wind`): the paper's MDP."""
     full_altitude: bool = False
-    """Add |p_D| > 20 m to the crash test: off, as the competition."""
+    """Add ``|p_D| > 20`` m to the crash test: off, as the competition."""
     checkpoint_every: int = 50
     """Learning episodes between checkpoints (about 10 s of work at full speed)."""
     eval_episodes: int = 100
@@ -115,7 +115,7 @@ class ImprovementConfig:
     eta: int | None = None
     """η of ``management="lfu"`` (the journal's Eq. 6, published 49 735); None with "fig4"."""
     Theta_relative: float | None = None
-    """D20: Θ as a fraction of |maxTotalRwEpisode| (the journal: 0.05), or None for ``Theta``."""
+    """D20: Θ as a fraction of ``|maxTotalRwEpisode|`` (the journal: 0.05); None: ``Theta``."""
 
     def __post_init__(self):
         def bad(name, allowed, value):
@@ -230,7 +230,7 @@ class ImprovementConfig:
 _OPTION_DEFAULTS = {"management": "fig4", "eta": None, "Theta_relative": None}
 
 
-#: The named configurations of issue 4 as changes to the defaults (JSON): a unit per name.
+#: The named configurations of step 2 as changes to the defaults (JSON): a unit per name.
 VARIANTS: dict[str, dict] = {
     "literal": {},
     "per_episode": {"noise": "per_episode"},
@@ -513,8 +513,8 @@ def run(
 
 
 def compute(config: dict, seed: int, out_dir: Path, inputs: dict, progress) -> None:
-    """The pipeline's unit (``pisrl.experiments.pipeline.Unit``): :func:`run` from a JSON config, starting
-    from the ``case_base.npz`` of the one input (a step-1 unit), or from step 1 if none."""
+    """The pipeline's unit (``pisrl.experiments.pipeline.Unit``): :func:`run` from a JSON config,
+    starting from the ``case_base.npz`` of the one input (a step-1 unit), or from step 1 if none."""
     if len(inputs) > 1:
         raise ValueError(f"a step-2 unit reads at most one step-1 unit, got {sorted(inputs)}")
     initial = None
@@ -564,7 +564,7 @@ def _summarise(config, initial, cb, curve, mc, counters, eval_rng, wind) -> dict
         "max_total_reward": counters["max_total_reward"],
         "mc_return": mean_interval(mc["mc_returns"]),
         "mc_visited_fraction": float((mc["mc_visits"] > 0).mean()) if len(mc["mc_visits"]) else 0,
-        "mc_value_first_visit_corr": clock,  # issue 4: "the values are a clock"
+        "mc_value_first_visit_corr": clock,  # do the values only count the steps left?
         "return_start": mean_interval(curve["returns"][:k]) if n else None,
         "return_end": mean_interval(curve["returns"][-k:]) if n else None,
         "start_end_window": k,
