@@ -5,6 +5,7 @@
 * :mod:`pisrl.experiments.evaluation` — flying a case base, the teacher or the pure case base;
 * :mod:`pisrl.experiments.pipeline` — units, the result cache, local and Dask executors;
 * :mod:`pisrl.experiments.replicate` — the plan of the paper's figures and the command line;
+* :mod:`pisrl.experiments.figures` — what the draw scripts share: output names, files, inputs;
 * :mod:`pisrl.experiments.report` — the verdict table ``REPLICATION.md``;
 * :mod:`pisrl.experiments.stats` — bootstrap intervals and summaries;
 * :mod:`pisrl.experiments.storage` — atomic writes, checked loads, manifests;

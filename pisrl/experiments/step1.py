@@ -35,9 +35,9 @@ from pisrl.experiments.evaluation import (
 from pisrl.sim.helicopter import ACTION_SIZE, EPISODE_STEPS, OBS_SIZE
 
 #: θ of step 1 (and of step 2, which inherits the known region), chosen by the rule of
-#: ``replication/step1_theta.py`` (:func:`select_theta`): the largest candidate whose case-base
-#: policy never crashed and lost at most 5 % of the teacher's mean return (0.141: −2.3 %, no
-#: crash; the next candidate, 0.2, lost 5.2 %).
+#: ``replication/procedures/step1_theta.py`` (:func:`select_theta`): the largest candidate whose
+#: case-base policy never crashed and lost at most 5 % of the teacher's mean return (0.141: −2.3 %,
+#: no crash; the next candidate, 0.2, lost 5.2 %).
 THETA = ImitationConfig.theta
 #: μ: the largest case base whose retrieval the bench measures (≤ 10 µs per step). At
 #: θ = :data:`THETA` the case base grows past μ once within the budget (near episode 70); Fig. 4
@@ -51,7 +51,8 @@ MAX_EPISODES = ImitationConfig.max_episodes
 #: D3: stop early after an episode that added no case.
 MIN_NEW_CASES = ImitationConfig.min_new_cases
 
-#: The θ grid of ``replication/step1_theta.py`` (a factor √2 apart) and the rule's tolerance.
+#: The θ grid of ``replication/procedures/step1_theta.py`` (a factor √2 apart) and the rule's
+#: tolerance.
 THETA_CANDIDATES = (0.05, 0.071, 0.1, 0.141, 0.2, 0.283, 0.4, 0.566, 0.8, 1.131)
 THETA_TOLERANCE = 0.05
 
@@ -276,7 +277,7 @@ def load_run(out_dir: str | os.PathLike) -> dict:
 
 
 # --------------------------------------------------------------------------------------------
-# The θ procedure (replication/step1_theta.py)
+# The θ procedure (replication/procedures/step1_theta.py)
 # --------------------------------------------------------------------------------------------
 def distance_scale(seed, episodes: int = 10, *, mdp="2009-1", steps: int = EPISODE_STEPS) -> dict:
     """The Eq. 1 distance scale of the teacher's states: ``episodes`` seeded baseline episodes.

@@ -53,10 +53,13 @@ from pathlib import Path
 
 import numpy as np
 
-from pisrl.experiments import pipeline, step1, storage
+from pisrl.experiments import figures, pipeline, step1, storage
 
 PROFILE = os.environ.get(pipeline.ENV_PROFILE, "paper")
-OUT = Path(os.environ.get(pipeline.ENV_OUT, "paper_figures"))
+OUT = Path(
+    os.environ.get(pipeline.ENV_OUT)
+    or ("paper_figures" if PROFILE == "paper" else f".pisrl-cache/figures-{PROFILE}")
+)
 SEED = pipeline.unit_seed(pipeline.DEFAULT_ROOT_SEED, "step1/theta-selection")
 SMOKE = PROFILE == "smoke"
 CONFIG = {
@@ -73,7 +76,9 @@ CONFIG = {
         if k not in ("theta", "eval_episodes")
     },
 }
-STEM = OUT / ("step1_theta-smoke" if SMOKE else "step1_theta")
+NAME = "step1_theta"
+STEM = OUT / NAME
+MANIFEST = OUT / f"{NAME}{figures.MANIFEST}"
 
 
 # %% [markdown]
@@ -96,7 +101,7 @@ def compute() -> dict:
     arrays.update({f"sweep_{k}": np.asarray(v) for k, v in sweep.items()})
     storage.atomic_write_npz(STEM.with_suffix(".npz"), arrays)
     storage.atomic_write_json(
-        STEM.with_suffix(".json"),
+        MANIFEST,
         storage.manifest(
             config=CONFIG,
             seeds={"root": SEED, "children": "SeedSequence(root).spawn(2) → (scale, sweep)"},
@@ -108,12 +113,20 @@ def compute() -> dict:
 
 
 def load_or_compute() -> dict:
-    path = STEM.with_suffix(".npz")
-    if path.exists() and STEM.with_suffix(".json").exists():
-        saved = storage.read_json(STEM.with_suffix(".json"))
+    """The saved sweep of this configuration and seed, from the output folder or, for another
+    profile at the paper's size, from ``paper_figures/`` (copied into the output folder); else
+    :func:`compute`."""
+    for folder in dict.fromkeys([OUT, Path("paper_figures")]):
+        path, manifest = folder / f"{NAME}.npz", folder / f"{NAME}{figures.MANIFEST}"
+        if not (path.exists() and manifest.exists()):
+            continue
+        saved = storage.read_json(manifest)
         if saved.get("config") == storage.to_jsonable(CONFIG) and saved["seeds"]["root"] == SEED:
             arrays = storage.load_npz(path, what="θ-selection result")
             if "sweep_deleted" in arrays:  # written by this version of the script
+                if folder != OUT:
+                    storage.atomic_write_npz(STEM.with_suffix(".npz"), arrays)
+                    storage.atomic_write_json(MANIFEST, saved)
                 return arrays
     return compute()
 
@@ -244,5 +257,4 @@ axes[2].legend(fontsize=8)
 for ax in axes:
     if chosen is not None:
         ax.axvline(chosen, color="tab:red", lw=0.8)
-fig.savefig(STEM.with_suffix(".png"), dpi=120)
-print(f"wrote {STEM}.png/.csv/.npz/.json")
+figures.finish(OUT, NAME, storage.read_json(MANIFEST), fig=fig)
