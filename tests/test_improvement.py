@@ -445,7 +445,7 @@ def test_compute_unit_reads_the_step1_case_base(step2_start, tmp_path):
 _KILLED_RUN = """
 import sys
 import numpy as np
-from pisrl.algorithm import fig6_improvement as improvement
+from pisrl.experiments import step2
 from pisrl.algorithm.casebase import CaseBase
 cb = CaseBase.load(sys.argv[1])
 config = step2.ImprovementConfig.from_dict(__import__("json").loads(sys.argv[2]))
