@@ -6,7 +6,11 @@ case also carries
 
 * a stable integer **id**, handed out in increasing order and never reused, and
 * the episode in which it was **last used** (D2: the episode in which it was the nearest case
-  within θ at some step, or in which it was created or replaced), which Fig. 4 reads.
+  within θ at some step, or in which it was created or replaced), which Fig. 4 reads, and
+* optionally (:attr:`CaseBase.track_uses`) its **frequency of use** (D18): the number of distinct
+  episodes in which it was used in the D2 sense, which the journal version's least-frequently-used
+  management reads (:func:`pisrl.algorithm.fig4_management.manage_lfu`). The counter is off by
+  default; a case base without it saves exactly the file it saved before the counter existed.
 
 Retrieval is the paper's Eq. 1, the Euclidean distance on the raw state vector, exact, with ties
 broken by the smaller id.
@@ -89,6 +93,7 @@ from typing import NamedTuple
 import numba
 import numpy as np
 
+from pisrl import validation
 from pisrl.experiments import storage
 
 # --------------------------------------------------------------------------------------------
@@ -126,6 +131,12 @@ _STACK = 128  # depth-first stack of the query; the tree's depth is ≈ log2(n /
 _I64_MAX = np.iinfo(np.int64).max
 _I64_MIN = np.iinfo(np.int64).min
 
+#: The helicopter's contract: a case's state is the 12 observations, its action the 4 actions
+#: (:mod:`pisrl.sim.helicopter`). Every function that flies a case base checks it
+#: (:func:`check_helicopter_case_base`), and :meth:`CaseBase.load` expects it by default.
+HELICOPTER_STATE_SIZE = 12
+HELICOPTER_ACTION_SIZE = 4
+
 
 class CaseBaseData(NamedTuple):
     """The arrays of one case base (``C`` = capacity in slots, ``n``/``m`` = state/action size).
@@ -139,6 +150,8 @@ class CaseBaseData(NamedTuple):
     leaf; the right child is ``left + 1``), buffer ``buf_slot``/``buf_id`` (C,), ``buf_pos`` (C,),
     scratch arrays ``work`` (C,) int64, ``stack_node`` / ``stack_bound`` for the query, and the
     least-recently-used queue ``lru_slot`` / ``lru_id`` (C,) (:func:`least_recently_used`).
+    ``uses`` (C,) int64 is the D18 use counter, or an empty array when it is off (its length is
+    the switch, so the compiled functions need no extra argument).
     """
 
     states: np.ndarray
@@ -165,6 +178,7 @@ class CaseBaseData(NamedTuple):
     stack_bound: np.ndarray
     lru_slot: np.ndarray
     lru_id: np.ndarray
+    uses: np.ndarray
 
 
 def _max_nodes(capacity: int, leaf_size: int) -> int:
@@ -181,8 +195,10 @@ def allocate(
     leaf_size: int = DEFAULT_LEAF_SIZE,
     min_buffer: int = DEFAULT_MIN_BUFFER,
     buffer_ratio: int = DEFAULT_BUFFER_RATIO,
+    track_uses: bool = False,
 ) -> CaseBaseData:
-    """An empty :class:`CaseBaseData` with room for ``capacity`` cases."""
+    """An empty :class:`CaseBaseData` with room for ``capacity`` cases (``track_uses``: with
+    the D18 use counter)."""
     capacity = max(1, int(capacity))
     nodes = _max_nodes(capacity, leaf_size)
     meta = np.zeros(N_META, dtype=np.int64)
@@ -218,6 +234,7 @@ def allocate(
         stack_bound=np.zeros(_STACK),
         lru_slot=np.zeros(capacity, dtype=i64),
         lru_id=np.zeros(capacity, dtype=i64),
+        uses=np.zeros(capacity if track_uses else 0, dtype=i64),
     )
 
 
@@ -640,6 +657,8 @@ def append_case(data, s, a, v, episode):
     data.values[slot] = v
     data.last_used[slot] = episode
     data.ids[slot] = cid
+    if data.uses.shape[0] > 0:  # D18: its creation is its first use
+        data.uses[slot] = 1
     meta[M_LIVE] += 1
     # A new case has the largest id: it joins the LRU order behind every case used no later.
     if episode < meta[M_USED_LB]:
@@ -684,6 +703,8 @@ def _set_last_used(data, slot, episode):
         meta[M_LRU_N] = 0
     if episode < meta[M_USED_LB]:
         meta[M_USED_LB] = episode
+    if data.uses.shape[0] > 0 and data.last_used[slot] != episode:  # D18: once per episode
+        data.uses[slot] += 1
     data.last_used[slot] = episode
 
 
@@ -782,6 +803,7 @@ class CaseBase:
     ``n_state`` and ``n_action`` are the sizes of s and a (12 and 4 for the helicopter);
     ``capacity`` the initial number of slots (it grows with :meth:`reserve`). The index
     parameters (``leaf_size``, ``min_buffer``, ``buffer_ratio``) change speed, never answers.
+    ``track_uses`` switches on the D18 use counter (:attr:`track_uses`).
 
     The properties ``states`` (n, 12), ``actions`` (n, 4), ``values`` (n,), ``last_used`` (n,)
     and ``ids`` (n,) are copies of the live cases ordered by id. Compiled kernels take
@@ -797,12 +819,14 @@ class CaseBase:
         leaf_size: int = DEFAULT_LEAF_SIZE,
         min_buffer: int = DEFAULT_MIN_BUFFER,
         buffer_ratio: int = DEFAULT_BUFFER_RATIO,
+        track_uses: bool = False,
     ):
-        for name, x in (("n_state", n_state), ("n_action", n_action), ("leaf_size", leaf_size)):
-            if isinstance(x, bool) or not isinstance(x, int | np.integer) or x < 1:
-                raise ValueError(f"{name} must be a positive integer, got {x!r}")
-        if min_buffer < 1 or buffer_ratio < 1:
-            raise ValueError("min_buffer and buffer_ratio must be positive")
+        n_state = validation.integer(n_state, "n_state", 1)
+        n_action = validation.integer(n_action, "n_action", 1)
+        capacity = validation.integer(capacity, "capacity", 0)
+        leaf_size = validation.integer(leaf_size, "leaf_size", 1)
+        min_buffer = validation.integer(min_buffer, "min_buffer", 1)
+        buffer_ratio = validation.integer(buffer_ratio, "buffer_ratio", 1)
         self._data = allocate(
             capacity,
             n_state,
@@ -810,6 +834,7 @@ class CaseBase:
             leaf_size=leaf_size,
             min_buffer=min_buffer,
             buffer_ratio=buffer_ratio,
+            track_uses=bool(track_uses),
         )
 
     # ---- shape and contents -------------------------------------------------------------
@@ -867,6 +892,30 @@ class CaseBase:
     @property
     def ids(self) -> np.ndarray:
         return self._data.ids[self._live_slots()]
+
+    @property
+    def track_uses(self) -> bool:
+        """Whether the D18 use counter runs. Switching it on starts every present case at 0
+        uses (the count is of the uses since counting began); switching it off drops the counts.
+        A case base that tracks uses saves them (``uses`` in :meth:`arrays`); one that does not
+        saves the same file as before the counter existed."""
+        return self._data.uses.shape[0] > 0
+
+    @track_uses.setter
+    def track_uses(self, on: bool) -> None:
+        if not isinstance(on, bool | np.bool_):
+            raise ValueError(f"track_uses must be True or False, got {on!r}")
+        if bool(on) != self.track_uses:
+            n = self.capacity if on else 0
+            self._data = self._data._replace(uses=np.zeros(n, dtype=np.int64))
+
+    @property
+    def uses(self) -> np.ndarray:
+        """D18: per live case (by id), the number of episodes in which it was used; ValueError
+        when :attr:`track_uses` is off."""
+        if not self.track_uses:
+            raise ValueError("this case base does not count uses (track_uses is False)")
+        return self._data.uses[self._live_slots()]
 
     def slot_of(self, case_id: int) -> int:
         """The slot of the live case ``case_id`` (KeyError if there is none)."""
@@ -945,9 +994,10 @@ class CaseBase:
             leaf_size=int(meta[M_LEAF]),
             min_buffer=int(meta[M_MIN_BUF]),
             buffer_ratio=int(meta[M_RATIO]),
+            track_uses=self.track_uses,
         )
         cap = self.capacity
-        for name in _ARRAYS + ("free",):
+        for name in _ARRAYS + ("free",) + (("uses",) if self.track_uses else ()):
             getattr(new, name)[:cap] = getattr(d, name)
         new.meta[:] = meta
         new.meta[M_TREE_N] = 0
@@ -968,9 +1018,12 @@ class CaseBase:
 
     # ---- equality and persistence ------------------------------------------------------
     def arrays(self) -> dict[str, np.ndarray]:
-        """The canonical content: the live cases ordered by id, and the next id."""
+        """The canonical content: the live cases ordered by id, and the next id (and ``uses``,
+        D18, only when the case base counts them)."""
         slots = self._live_slots()
         out = {name: getattr(self._data, name)[slots] for name in _ARRAYS}
+        if self.track_uses:
+            out["uses"] = self._data.uses[slots]
         out["next_id"] = np.array(self.next_id, dtype=np.int64)
         return out
 
@@ -978,6 +1031,8 @@ class CaseBase:
         if not isinstance(other, CaseBase):
             return NotImplemented
         a, b = self.arrays(), other.arrays()
+        if a.keys() != b.keys():  # one counts uses (D18), the other does not
+            return False
         return all(
             a[k].shape == b[k].shape
             and a[k].dtype == b[k].dtype
@@ -1011,10 +1066,26 @@ class CaseBase:
         return storage.atomic_write_bytes(path, self.to_npz_bytes())
 
     @classmethod
-    def load(cls, path: str | os.PathLike, **index_options) -> CaseBase:
+    def load(
+        cls,
+        path: str | os.PathLike,
+        *,
+        n_state: int | None = HELICOPTER_STATE_SIZE,
+        n_action: int | None = HELICOPTER_ACTION_SIZE,
+        **index_options,
+    ) -> CaseBase:
         """Read a case base written by :meth:`save`; ``ValueError`` naming ``path`` if the file is
-        not a case base or is damaged."""
+        not a case base or is damaged.
+
+        By default the file must hold helicopter cases (12-D states, 4-D actions, the contract
+        of every function that flies a case base); ``n_state`` / ``n_action`` expect other sizes,
+        ``None`` accepts any.
+        """
         path = Path(path)
+        if n_state is not None:
+            n_state = validation.integer(n_state, "n_state", 1)
+        if n_action is not None:
+            n_action = validation.integer(n_action, "n_action", 1)
 
         def bad(why: str) -> ValueError:
             return ValueError(f"{path} is not a valid case base: {why}")
@@ -1052,20 +1123,40 @@ class CaseBase:
                 raise bad(f"{name} has dtype {arr.dtype} and shape {arr.shape}, inconsistent")
         if actions.shape[1] < 1:
             raise bad("actions need at least one column")
+        if n_state is not None and states.shape[1] != n_state:
+            raise bad(f"states must be {n_state}-dimensional (n_state), got shape {states.shape}")
+        if n_action is not None and actions.shape[1] != n_action:
+            raise bad(
+                f"actions must be {n_action}-dimensional (n_action), got shape {actions.shape}"
+            )
         if not (np.all(np.isfinite(states)) and np.all(np.isfinite(actions))):
             raise bad("states and actions must be finite")
         if not np.all(np.isfinite(values)):
             raise bad("values must be finite")
+        uses = z.get("uses")
+        if uses is not None and (
+            uses.dtype != np.int64 or uses.shape != (n,) or (n and uses.min() < 0)
+        ):
+            raise bad(f"uses (D18) must be {n} non-negative int64 counts, got {uses.dtype} "
+                      f"{uses.shape}")  # fmt: skip
         next_id = int(z["next_id"])
         if next_id < 0 or (n and (ids[0] < 0 or np.any(np.diff(ids) <= 0) or ids[-1] >= next_id)):
             raise bad("ids must be non-negative, strictly increasing and below next_id")
-        out = cls(states.shape[1], actions.shape[1], capacity=max(n, 1), **index_options)
+        out = cls(
+            states.shape[1],
+            actions.shape[1],
+            capacity=max(n, 1),
+            track_uses=uses is not None,
+            **index_options,
+        )
         d = out._data
         d.states[:n] = states
         d.actions[:n] = actions
         d.values[:n] = values
         d.last_used[:n] = last_used
         d.ids[:n] = ids
+        if uses is not None:
+            d.uses[:n] = uses
         d.meta[M_LIVE] = n
         d.meta[M_HIGH] = n
         d.meta[M_NEXT_ID] = next_id
@@ -1074,25 +1165,176 @@ class CaseBase:
 
     @classmethod
     def from_arrays(
-        cls, states, actions, values=None, last_used=None, *, capacity: int | None = None, **kw
+        cls,
+        states,
+        actions,
+        values=None,
+        last_used=None,
+        *,
+        capacity: int | None = None,
+        uses=None,
+        **kw,
     ) -> CaseBase:
-        """A case base holding the given cases with ids 0, 1, … in order (for tests and benches)."""
-        states = np.asarray(states, dtype=np.float64)
-        actions = np.asarray(actions, dtype=np.float64)
+        """A case base holding the given cases with ids 0, 1, … in order (for tests and benches).
+
+        ``states`` (n, d) and ``actions`` (n, m) finite, ``values`` (n,) finite (default 0),
+        ``last_used`` (n,) integers (default 0); ``ValueError``/``TypeError`` naming the argument
+        otherwise; ``uses`` given: it counts uses (D18), starting from these counts.
+        """
+        states = validation.array(states, "states", (None, None), what="one row per case")
         n = states.shape[0]
-        values = np.zeros(n) if values is None else np.asarray(values, dtype=np.float64)
-        last_used = (
-            np.zeros(n, dtype=np.int64) if last_used is None else np.asarray(last_used, np.int64)
+        actions = validation.array(actions, "actions", (n, None), what="one row per state")
+        if states.shape[1] < 1 or actions.shape[1] < 1:
+            raise ValueError(
+                f"states and actions need at least one column, got {states.shape}, {actions.shape}"
+            )
+        values = (
+            np.zeros(n)
+            if values is None
+            else validation.array(values, "values", (n,), what="one per state")
         )
-        out = cls(states.shape[1], actions.shape[1], capacity=max(n, capacity or 1), **kw)
+        last_used = (
+            np.zeros(n, dtype=np.int64)
+            if last_used is None
+            else validation.array(last_used, "last_used", (n,), dtype=np.int64)
+        )
+        if capacity is not None:
+            capacity = validation.integer(capacity, "capacity", 0)
+        if uses is not None:
+            uses = validation.array(uses, "uses", (n,), dtype=np.int64)
+        out = cls(
+            states.shape[1],
+            actions.shape[1],
+            capacity=max(n, capacity or 1),
+            track_uses=uses is not None,
+            **kw,
+        )
         d = out._data
         d.states[:n] = states
         d.actions[:n] = actions
         d.values[:n] = values
         d.last_used[:n] = last_used
+        if uses is not None:
+            d.uses[:n] = np.asarray(uses, dtype=np.int64)
         d.ids[:n] = np.arange(n)
         d.meta[M_LIVE] = n
         d.meta[M_HIGH] = n
         d.meta[M_NEXT_ID] = n
         rebuild_index(d)
         return out
+
+
+# --------------------------------------------------------------------------------------------
+# The boundary check of every function that flies a case base
+# --------------------------------------------------------------------------------------------
+_FLOAT_CASE_ARRAYS = ("states", "actions", "values", "tree_points")
+_INT_CASE_ARRAYS = (
+    "last_used", "ids", "free", "tree_slot", "tree_id", "tree_pos",
+    "buf_slot", "buf_id", "buf_pos", "work", "lru_slot", "lru_id",
+)  # fmt: skip
+
+
+def check_data(data, name: str = "case_base", *, deep: bool = True) -> CaseBaseData:
+    """Check that ``data`` is a consistent :class:`CaseBaseData` before a kernel reads it.
+
+    Every array must be C-contiguous, of its dtype and of the size the others imply (capacity
+    C, state size n, action size m, node count N) and the counters in ``meta`` must lie within
+    the arrays (O(1)); with ``deep``, also the slots that the free list and the index name must
+    exist and the live cases be finite (O(C), vectorised: a few ms at 50 000 cases), so that no
+    compiled operation reads or writes outside the arrays. ``ValueError`` naming ``name``
+    otherwise.
+    """
+    if not isinstance(data, CaseBaseData):
+        raise TypeError(
+            f"{name} must be a CaseBase (or its CaseBaseData), got {type(data).__name__}"
+        )
+
+    def bad(why: str) -> ValueError:
+        return ValueError(f"{name} is not a consistent case base: {why}")
+
+    for field in CaseBaseData._fields:
+        arr = getattr(data, field)
+        if not isinstance(arr, np.ndarray) or not arr.flags.c_contiguous:
+            raise bad(f"{field} must be a C-contiguous numpy array")
+        if not arr.flags.writeable:
+            raise bad(f"{field} must be writeable")
+    states, actions = data.states, data.actions
+    if states.ndim != 2 or actions.ndim != 2 or len(actions) != len(states):
+        raise bad(f"states {states.shape} and actions {actions.shape} must be (C, n) and (C, m)")
+    cap, n_state = states.shape
+    nodes = data.node_lo.shape[0] if data.node_lo.ndim == 2 else -1
+    shapes = {
+        "states": (cap, n_state), "actions": (cap, actions.shape[1]), "values": (cap,),
+        "tree_points": (cap, n_state), "node_lo": (nodes, n_state), "node_hi": (nodes, n_state),
+        "node_start": (nodes,), "node_end": (nodes,), "node_left": (nodes,), "meta": (N_META,),
+        "stack_node": (_STACK,), "stack_bound": (_STACK,),
+        **{k: (cap,) for k in _INT_CASE_ARRAYS},
+    }  # fmt: skip
+    floats = set(_FLOAT_CASE_ARRAYS) | {"node_lo", "node_hi", "stack_bound"}
+    for field, shape in shapes.items():
+        arr = getattr(data, field)
+        dtype = np.float64 if field in floats else np.int64
+        if arr.shape != shape or arr.dtype != dtype:
+            raise bad(f"{field} must be a {np.dtype(dtype)} array of shape {shape}, got "
+                      f"{arr.dtype} {arr.shape}")  # fmt: skip
+    if cap < 1 or nodes < 1:
+        raise bad(f"it has no room (capacity {cap}, {nodes} index nodes)")
+    meta = data.meta
+    limits = {
+        M_LIVE: (0, cap), M_HIGH: (0, cap), M_FREE: (0, cap), M_TREE_N: (0, cap),
+        M_TREE_DEAD: (0, cap), M_BUF_N: (0, cap), M_NODES: (0, nodes), M_LEAF: (1, _I64_MAX),
+        M_MIN_BUF: (1, _I64_MAX), M_RATIO: (1, _I64_MAX), M_HINT_SLOT: (-1, cap - 1),
+        M_LRU_HEAD: (0, cap), M_LRU_N: (0, cap), M_NEXT_ID: (0, _I64_MAX),
+    }  # fmt: skip
+    for index, (lo, hi) in limits.items():
+        if not lo <= meta[index] <= hi:
+            raise bad(f"counter meta[{index}] = {meta[index]} is outside [{lo}, {hi}]")
+    if meta[M_LIVE] > meta[M_HIGH] or meta[M_LIVE] + meta[M_FREE] != meta[M_HIGH]:
+        raise bad("its live, free and used slot counts disagree")
+    if not deep:
+        return data
+    high, tree_n, buf_n, n_nodes = meta[M_HIGH], meta[M_TREE_N], meta[M_BUF_N], meta[M_NODES]
+
+    def slots_ok(slots) -> bool:
+        return bool(np.all((slots >= 0) & (slots < high)))
+
+    if not (
+        slots_ok(data.free[: meta[M_FREE]])
+        and slots_ok(data.tree_slot[:tree_n])
+        and slots_ok(data.buf_slot[:buf_n])
+        and slots_ok(data.lru_slot[: meta[M_LRU_N]])
+    ):
+        raise bad("its free list or index names slots that do not exist")
+    if np.count_nonzero(data.ids[:high] >= 0) != meta[M_LIVE] or np.any(data.ids[high:] >= 0):
+        raise bad("its ids disagree with its count of live cases")
+    if n_nodes:
+        start, end = data.node_start[:n_nodes], data.node_end[:n_nodes]
+        left = data.node_left[:n_nodes]
+        if not (
+            np.all((start >= 0) & (start <= end) & (end <= tree_n))
+            and np.all((left == -1) | ((left > 0) & (left + 1 < n_nodes)))
+        ):
+            raise bad("its kd-tree nodes point outside the tree")
+    # Every slot ever used: a deleted case's row keeps its (finite) numbers.
+    if not (np.isfinite(states[:high]).all() and np.isfinite(actions[:high]).all()):
+        raise bad("states and actions must be finite")
+    return data
+
+
+def check_helicopter_case_base(
+    case_base, name: str = "case_base", *, deep: bool = True
+) -> CaseBase:
+    """``case_base`` if it is a :class:`CaseBase` of helicopter cases, 12-D states and 4-D
+    actions, whose arrays are consistent (:func:`check_data`, ``deep`` or not);
+    ``TypeError``/``ValueError`` naming ``name`` otherwise. Every function that flies a case base
+    calls it first (a function called once per episode, without ``deep``)."""
+    if not isinstance(case_base, CaseBase):
+        raise TypeError(f"{name} must be a CaseBase, got {type(case_base).__name__}")
+    if (case_base.n_state, case_base.n_action) != (HELICOPTER_STATE_SIZE, HELICOPTER_ACTION_SIZE):
+        raise ValueError(
+            f"{name} must hold helicopter cases: {HELICOPTER_STATE_SIZE}-D states (the "
+            f"observations) and {HELICOPTER_ACTION_SIZE}-D actions, got n_state="
+            f"{case_base.n_state}, n_action={case_base.n_action}"
+        )
+    check_data(case_base.data, name, deep=deep)
+    return case_base

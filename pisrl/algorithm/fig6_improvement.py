@@ -58,6 +58,16 @@ Decisions (all of them, with their reasons: ``docs/decisions.md``):
   from the ``"step1"`` seed child — the first child, as in :func:`pisrl.experiments.step1.run`, so a
   step-1 unit run with the same seed gives the same case base.
 
+The journal version (options; the defaults are the conference listing above):
+
+* D19 — ``eta`` ≥ 0 (``management="lfu"``): after each addition of (d) the management routine is
+  the journal's least-frequently-used removal down to η
+  (:func:`pisrl.algorithm.fig4_management.manage_lfu`, with the D18 use counts) instead of
+  Fig. 4; −1 (the default) is Fig. 4 with μ, φ and D1.
+* D20 — ``Theta_relative`` (in the configuration): :func:`learning_episode` passes the kernel
+  Θ = ``Theta_relative`` · ``|maxTotalRwEpisode|``, the best return before the episode, so Θ moves
+  with the best episode as in the journal (5 %).
+
 The harness that runs this episode after episode (configuration, budget, checkpoints, the
 final evaluation) is :mod:`pisrl.experiments.step2`.
 """
@@ -69,10 +79,12 @@ from typing import TYPE_CHECKING
 import numba
 import numpy as np
 
+from pisrl import validation
 from pisrl.algorithm import fig4_management as management
 from pisrl.algorithm.casebase import (
     CaseBase,
     append_case,
+    check_helicopter_case_base,
     is_live,
     mark_used,
     replace_case,
@@ -124,6 +136,7 @@ def improvement_episode(
     ep_reward,
     ep_slot,
     ep_id,
+    eta=-1,
 ):
     """One episode of Fig. 6 on the case base ``data`` (changed in place by (d)).
 
@@ -137,7 +150,8 @@ def improvement_episode(
     Per-step records (n rows, filled up to the episode's length): ``ep_obs`` s_k, ``ep_state``
     the recorded case's state, ``ep_mean`` the action before noise (the case's, or the teacher's),
     ``ep_action`` the executed (clipped) a_k, ``ep_value`` the case's V, ``ep_reward`` r_k,
-    ``ep_slot`` / ``ep_id`` the stored case's identity (−1: a new case).
+    ``ep_slot`` / ``ep_id`` the stored case's identity (−1: a new case). ``eta`` ≥ 0: D19's
+    removal down to η replaces Fig. 4 (the case base must count uses, D18).
 
     Returns ``(steps, crashed, total_reward, max_total_reward, teacher_steps, updated,
     replaced, added, deleted)``.
@@ -218,7 +232,10 @@ def improvement_episode(
             else:  # CB := CB ∪ cᵢ (D14 when u was deleted earlier in this loop)
                 append_case(data, ep_state[i], ep_action[i], ep_value[i], episode)
                 added += 1
-                deleted += management.delete_unused(data, episode, mu, phi, hard_cap)  # Fig. 4
+                if eta >= 0:  # D19: least-frequently-used removal down to η
+                    deleted += management.delete_lfu(data, eta)
+                else:  # Fig. 4, D1
+                    deleted += management.delete_unused(data, episode, mu, phi, hard_cap)
         # No query runs inside (d): the index is brought up to date once, for the next episode.
         settle_index(data)
     return (
@@ -246,6 +263,23 @@ class EpisodeBuffers:
         self.reward = np.zeros(steps)
         self.slot = np.zeros(steps, dtype=np.int64)
         self.id = np.zeros(steps, dtype=np.int64)
+
+    def check(self, steps: int) -> None:
+        """``ValueError`` unless every record has room for ``steps`` steps, of its own dtype."""
+        for name, cols, dtype in (
+            ("obs", OBS_SIZE, np.float64), ("state", OBS_SIZE, np.float64),
+            ("mean", ACTION_SIZE, np.float64), ("action", ACTION_SIZE, np.float64),
+            ("value", None, np.float64), ("reward", None, np.float64),
+            ("slot", None, np.int64), ("id", None, np.int64),
+        ):  # fmt: skip
+            arr = getattr(self, name)
+            shape = (len(arr),) if cols is None else (len(arr), cols)
+            validation.array(arr, f"buffers.{name}", shape, dtype=dtype, out=True, finite=False)
+            if len(arr) < steps:
+                raise ValueError(
+                    f"buffers.{name} holds {len(arr)} steps, the episode needs {steps}: "
+                    f"EpisodeBuffers({steps})"
+                )
 
     def args(self):
         return (
@@ -292,22 +326,45 @@ def learning_episode(
 ) -> EpisodeOutcome:
     """Run Fig. 6 for one episode on ``case_base`` (in place); the random numbers are given:
     ``gusts`` (n, 6), ``explore`` (n, 4) standard normals (n ≤ 6000)."""
+    from pisrl.experiments.step2 import ImprovementConfig
+
+    check_helicopter_case_base(case_base, deep=False)  # once per episode: the O(1) checks
+    if not isinstance(config, ImprovementConfig):
+        raise TypeError(f"config must be an ImprovementConfig, got {type(config).__name__}")
+    max_total_reward = validation.real(max_total_reward, "max_total_reward")
+    episode = validation.integer(episode, "episode")
+    bound = helicopter.MAX_NORMAL
+    gusts = validation.array(
+        gusts, "gusts", (None, 6), bound=bound, what="standard normals, one row per step"
+    )
     n = gusts.shape[0]
-    if gusts.shape != (n, 6) or explore.shape != (n, ACTION_SIZE) or not 1 <= n <= EPISODE_STEPS:
-        raise ValueError(
-            f"gusts must be (n, 6) and explore (n, 4), n <= 6000; got "
-            f"{gusts.shape}, {explore.shape}"
-        )
-    buffers = EpisodeBuffers(n) if buffers is None else buffers
+    if not 1 <= n <= EPISODE_STEPS:
+        raise ValueError(f"gusts must have 1 to {EPISODE_STEPS} rows (one per step), got {n}")
+    explore = validation.array(
+        explore, "explore", (n, ACTION_SIZE), bound=bound, what="Eq. 2 normals, one row per step"
+    )
+    if buffers is None:
+        buffers = EpisodeBuffers(n)
+    elif not isinstance(buffers, EpisodeBuffers):
+        raise TypeError(f"buffers must be None or an EpisodeBuffers, got {buffers!r}")
+    else:
+        buffers.check(n)
+    if wind is None:
+        wind = helicopter.as_wind(config.mdp)
+    else:
+        wind = validation.array(wind, "wind", (8,), what="the coefficients of as_wind")
     case_base.reserve(n + 1)
-    wind = helicopter.as_wind(config.mdp) if wind is None else wind
+    lfu = config.management == "lfu"
+    if lfu and not case_base.track_uses:
+        raise ValueError("management='lfu' needs a case base that counts uses (track_uses=True)")
+    Theta = theta_threshold(config, max_total_reward)
     out = improvement_episode(
         case_base.data,
         config.theta,
         config.sigma_vector,
         config.noise == "per_episode",
         config.safety,
-        config.Theta,
+        Theta,
         config.gamma,
         config.gamma_mc,
         config.alpha,
@@ -321,5 +378,14 @@ def learning_episode(
         explore,
         config.full_altitude,
         *buffers.args(),
+        int(config.eta) if lfu else -1,
     )
     return EpisodeOutcome(out)
+
+
+def theta_threshold(config: ImprovementConfig, max_total_reward: float) -> float:
+    """Θ of test (d) for an episode that starts with the best return ``max_total_reward``:
+    ``config.Theta``, or D20's ``config.Theta_relative`` · ``|maxTotalRwEpisode|``."""
+    if config.Theta_relative is None:
+        return float(config.Theta)
+    return float(config.Theta_relative) * abs(float(max_total_reward))

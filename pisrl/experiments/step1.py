@@ -4,7 +4,13 @@
 (:func:`pisrl.algorithm.fig3_imitation.imitate`), then the Fig. 7 evaluations of the teacher, the
 case-base policy and the pure case-base policy on the same gusts, and the per-case rewards of
 Fig. 8. :func:`theta_sweep` and :func:`distance_scale` are the θ procedure
-(``replication/procedures/step1_theta.py``).
+(``replication/procedures/step1_theta.py``); the journal version's procedures for θ (Eq. 5) and η
+(Eq. 6) are in :mod:`pisrl.experiments.procedures`.
+
+``management="lfu"`` with ``eta`` runs step 1 with the journal's least-frequently-used removal
+(D18, D19 in :mod:`pisrl.algorithm.fig4_management`); the saved case base then carries its use
+counts. At the default (``"fig4"``) the configuration's dictionary, and so every file of a run,
+is what it was before the option existed.
 """
 
 from __future__ import annotations
@@ -15,8 +21,9 @@ from pathlib import Path
 
 import numpy as np
 
+from pisrl import validation
 from pisrl.algorithm.casebase import CaseBase
-from pisrl.algorithm.fig3_imitation import ImitationConfig, imitate
+from pisrl.algorithm.fig3_imitation import ImitationConfig, check_management, imitate
 from pisrl.experiments import storage
 from pisrl.experiments.evaluation import (
     Evaluation,
@@ -26,6 +33,7 @@ from pisrl.experiments.evaluation import (
     seed_sequence,
     trace_episode,
 )
+from pisrl.sim import mdps
 from pisrl.sim.helicopter import ACTION_SIZE, EPISODE_STEPS, OBS_SIZE
 
 #: θ of step 1 (and of step 2, which inherits the known region), chosen by the rule of
@@ -89,6 +97,27 @@ class Step1Config:
     """Episodes of each evaluation (teacher, case base, pure case base; the paper: 100)."""
     steps: int = EPISODE_STEPS
     """Steps per episode."""
+    management: str = "fig4"
+    """``"fig4"`` (Fig. 4 with μ, φ, D1) or ``"lfu"`` (D19, the journal's removal down to η)."""
+    eta: int | None = None
+    """η of ``management="lfu"`` (the journal's Eq. 6; :data:`pisrl.experiments.procedures.ETA`
+    is the published 49 735); None with ``"fig4"``."""
+
+    def __post_init__(self):
+        # Checked, not converted: the configuration is the run's identity (result.json).
+        c = "Step1Config"
+        validation.real(self.theta, f"{c}.theta", 0.0, lo_open=True)
+        validation.integer(self.mu, f"{c}.mu", 1)
+        validation.integer(self.phi, f"{c}.phi", 0)
+        validation.integer(self.max_episodes, f"{c}.max_episodes", 1)
+        validation.integer(self.min_new_cases, f"{c}.min_new_cases", 0)
+        validation.boolean(self.hard_cap, f"{c}.hard_cap")
+        mdps.check_wind(self.mdp, f"{c}.mdp")
+        validation.integer(self.eval_episodes, f"{c}.eval_episodes", 1)
+        validation.integer(self.steps, f"{c}.steps", 1, EPISODE_STEPS)
+        check_management(c, self.management, self.eta)
+        if self.eta is not None:  # a numpy integer is stored as an int (JSON round trip)
+            object.__setattr__(self, "eta", int(self.eta))
 
     def imitation(self) -> ImitationConfig:
         return ImitationConfig(
@@ -100,18 +129,32 @@ class Step1Config:
             hard_cap=self.hard_cap,
             wind=self.mdp,
             steps=self.steps,
+            management=self.management,
+            eta=self.eta,
         )
 
     def to_dict(self) -> dict:
-        return asdict(self)
+        """JSON types; the journal options (``management``, ``eta``) only when they are not at
+        their defaults, so that a default run's ``result.json`` keeps its bytes."""
+        out = asdict(self)
+        for name, default in _OPTION_DEFAULTS.items():
+            if out[name] == default:
+                del out[name]
+        return out
 
     @classmethod
     def from_dict(cls, d) -> Step1Config:
+        if not isinstance(d, dict):
+            raise TypeError(f"a Step1Config is read from a dict, got {type(d).__name__}")
         known = {f.name for f in fields(cls)}
         unknown = sorted(set(d) - known)
         if unknown:
             raise ValueError(f"unknown Step1Config parameters {unknown}; known: {sorted(known)}")
         return cls(**d)
+
+
+#: Fields added with the journal options: left out of :meth:`Step1Config.to_dict` at these values.
+_OPTION_DEFAULTS = {"management": "fig4", "eta": None}
 
 
 def step1_case_base(
@@ -146,6 +189,8 @@ def run(config: Step1Config, seed: int, out_dir: str | os.PathLike, *, progress=
     of the second (:func:`episode_normals`). A finished ``out_dir`` of the same (config, seed) is
     returned as saved. ``progress(done, last_return, crashes, steps_done, steps_total)``.
     """
+    if not isinstance(config, Step1Config):
+        raise TypeError(f"config must be a Step1Config, got {type(config).__name__}")
     seed = storage.check_seed(seed)
     out_dir = Path(out_dir)
     identity = {"format": RESULT_FORMAT, "version": RESULT_VERSION, "config": config.to_dict(),
