@@ -259,20 +259,26 @@ class ImitationConfig:
 
     def __post_init__(self):
         # Checked, not converted: the configuration is part of a run's identity.
-        c = "ImitationConfig"
-        validation.real(self.theta, f"{c}.theta", 0.0, lo_open=True)
-        validation.integer(self.mu, f"{c}.mu", 1)
-        validation.integer(self.phi, f"{c}.phi", 0)
-        validation.integer(self.max_episodes, f"{c}.max_episodes", 1)
-        validation.integer(self.min_new_cases, f"{c}.min_new_cases", 0)
-        validation.boolean(self.hard_cap, f"{c}.hard_cap")
-        mdps.check_wind(self.wind, f"{c}.wind")
-        validation.boolean(self.noise, f"{c}.noise")
-        validation.integer(self.steps, f"{c}.steps", 1, EPISODE_STEPS)
-        validation.boolean(self.full_altitude, f"{c}.full_altitude")
-        check_management(c, self.management, self.eta)
-        if self.eta is not None:  # a numpy integer is stored as an int (JSON round trip)
-            object.__setattr__(self, "eta", int(self.eta))
+        check_imitation_fields(self, "ImitationConfig")
+        mdps.check_wind(self.wind, "ImitationConfig.wind")
+        validation.boolean(self.noise, "ImitationConfig.noise")
+        validation.boolean(self.full_altitude, "ImitationConfig.full_altitude")
+
+
+def check_imitation_fields(config, owner: str) -> None:
+    """The checks of the Fig. 3 parameters ``config`` shares with :class:`ImitationConfig` (θ,
+    μ, φ, D3's budget and threshold, D1, the episode length, the management): ``TypeError`` or
+    ``ValueError`` naming ``owner``'s field. A numpy integer η is stored as an ``int``."""
+    validation.real(config.theta, f"{owner}.theta", 0.0, lo_open=True)
+    validation.integer(config.mu, f"{owner}.mu", 1)
+    validation.integer(config.phi, f"{owner}.phi", 0)
+    validation.integer(config.max_episodes, f"{owner}.max_episodes", 1)
+    validation.integer(config.min_new_cases, f"{owner}.min_new_cases", 0)
+    validation.boolean(config.hard_cap, f"{owner}.hard_cap")
+    validation.integer(config.steps, f"{owner}.steps", 1, EPISODE_STEPS)
+    check_management(owner, config.management, config.eta)
+    if config.eta is not None:  # JSON round trip
+        object.__setattr__(config, "eta", int(config.eta))
 
 
 def check_management(owner: str, management, eta) -> None:

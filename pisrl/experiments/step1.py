@@ -23,7 +23,7 @@ import numpy as np
 
 from pisrl import validation
 from pisrl.algorithm.casebase import CaseBase
-from pisrl.algorithm.fig3_imitation import ImitationConfig, check_management, imitate
+from pisrl.algorithm.fig3_imitation import ImitationConfig, check_imitation_fields, imitate
 from pisrl.experiments import storage
 from pisrl.experiments.evaluation import (
     Evaluation,
@@ -105,19 +105,9 @@ class Step1Config:
 
     def __post_init__(self):
         # Checked, not converted: the configuration is the run's identity (result.json).
-        c = "Step1Config"
-        validation.real(self.theta, f"{c}.theta", 0.0, lo_open=True)
-        validation.integer(self.mu, f"{c}.mu", 1)
-        validation.integer(self.phi, f"{c}.phi", 0)
-        validation.integer(self.max_episodes, f"{c}.max_episodes", 1)
-        validation.integer(self.min_new_cases, f"{c}.min_new_cases", 0)
-        validation.boolean(self.hard_cap, f"{c}.hard_cap")
-        mdps.check_wind(self.mdp, f"{c}.mdp")
-        validation.integer(self.eval_episodes, f"{c}.eval_episodes", 1)
-        validation.integer(self.steps, f"{c}.steps", 1, EPISODE_STEPS)
-        check_management(c, self.management, self.eta)
-        if self.eta is not None:  # a numpy integer is stored as an int (JSON round trip)
-            object.__setattr__(self, "eta", int(self.eta))
+        check_imitation_fields(self, "Step1Config")
+        mdps.check_wind(self.mdp, "Step1Config.mdp")
+        validation.integer(self.eval_episodes, "Step1Config.eval_episodes", 1)
 
     def imitation(self) -> ImitationConfig:
         return ImitationConfig(
