@@ -58,7 +58,8 @@ def computed(tmp_path_factory):
     [
         (["--profile", "huge"], "unknown profile 'huge'"),
         (["--figures", "7,13"], "unknown figure 13"),
-        (["--figures", ""], "unknown figure"),
+        (["--figures", ""], "--figures is empty"),
+        (["--figures", " , "], "--figures is empty"),
         (["--jobs", "0"], "must be a positive integer"),
         (["--jobs", "-3"], "must be a positive integer"),
         (["--jobs", "two"], "must be a positive integer"),

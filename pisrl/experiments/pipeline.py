@@ -11,7 +11,8 @@ Every unit has a **key**, the first 16 hex digits of the SHA-256 of the canonica
 
     <cache>/<kind>/<name with "/" as "~">-<key>/
         unit.json       written last: key, kind, name, config, seed, inputs, and the SHA-256 of
-                        every result file (the unit is complete iff unit.json holds its key)
+                        every result file (the unit is complete iff unit.json holds its key and
+                        every file it records is there with that digest, :func:`check_unit`)
         timing.json     wall time, machine, worker (the only file that differs between runs)
         error.log       the traceback of the last failed attempt (removed on success)
         …               the unit's own result files, each written atomically
@@ -21,10 +22,14 @@ Every unit has a **key**, the first 16 hex digits of the SHA-256 of the canonica
     <cache>/logs/       the output of each draw script
 
 A changed configuration, seed, input or code gives a new key, hence a new folder: only missing or
-out-of-date units are computed. A unit's ``compute_version`` (:func:`unit_version`) hashes the
-source of its compute function and of every module it imports, transitively, so editing one
-learner recomputes that learner's units only, and editing the report, the progress bar or the
-command line never recomputes anything. A unit runs inside its folder under an exclusive lock
+out-of-date units are computed. Every read of a unit's results goes through that check: a
+missing, truncated or altered result file is reported by name and its unit computed again from
+scratch (the same bytes, since a unit is a pure function of its key).
+
+A unit's ``compute_version`` (:func:`unit_version`) hashes the source of its compute function and
+of every module it imports, transitively, so editing one learner recomputes that learner's
+units only, and editing the report, the progress bar or the command line never recomputes
+anything. A unit runs inside its folder under an exclusive lock
 (``fcntl.flock`` on ``.lock``), so two runs — or a killed run's orphaned worker and its restart —
 never write one folder at once; learners resume from the checkpoints they keep there.
 
@@ -84,6 +89,27 @@ PROGRESS_INTERVAL_S = 0.2
 ENV_RESULTS = "PISRL_RESULTS"
 ENV_OUT = "PISRL_OUT"
 ENV_PROFILE = "PISRL_PROFILE"
+
+
+def numba_cache_dir(environ: Mapping[str, str] | None = None) -> Path:
+    """Where numba keeps its compiled kernels for this user: ``$XDG_CACHE_HOME/pisrl/numba``
+    (``~/.cache/pisrl/numba`` when ``XDG_CACHE_HOME`` is unset)."""
+    environ = os.environ if environ is None else environ
+    base = environ.get("XDG_CACHE_HOME") or str(Path("~/.cache").expanduser())
+    return Path(base) / "pisrl" / "numba"
+
+
+def configure_numba_cache(environ: dict | None = None) -> str:
+    """Set ``NUMBA_CACHE_DIR`` to :func:`numba_cache_dir` unless it is set already; return it.
+
+    Without it numba writes its on-disk cache beside the compiled sources, i.e. inside the
+    installed package. Call it before numba is imported; worker processes and draw scripts
+    inherit it through the environment.
+    """
+    environ = os.environ if environ is None else environ
+    if not environ.get("NUMBA_CACHE_DIR"):
+        environ["NUMBA_CACHE_DIR"] = str(numba_cache_dir(environ))
+    return environ["NUMBA_CACHE_DIR"]
 
 
 class PipelineError(Exception):
@@ -295,6 +321,10 @@ class Plan:
     def is_complete(self, name: str) -> bool:
         return is_complete(self.folder(name), self.keys[name])
 
+    def check(self, name: str) -> tuple[bool, list[str]]:
+        """:func:`check_unit` of unit ``name``: (complete, problems of its saved files)."""
+        return check_unit(self.folder(name), self.keys[name])
+
     def subset(self, names: Iterable[str]) -> list[str]:
         """``names`` and every unit they read, transitively, in plan order."""
         want: set[str] = set()
@@ -361,13 +391,130 @@ class Plan:
 # ---------------------------------------------------------------------------------------------
 # Running one unit (in any process)
 # ---------------------------------------------------------------------------------------------
-def is_complete(folder: Path, key: str) -> bool:
-    """Whether ``folder`` holds the finished results of the unit with ``key``."""
+#: Verified unit folders of this process: folder → (stat signature, key, problems). A folder
+#: whose unit.json and result files have the same sizes and modification times is not hashed
+#: again (the draw scripts ask whether a unit is complete many times).
+_VERIFIED: dict[str, tuple] = {}
+_VERIFIED_LOCK = threading.Lock()
+_HEX64 = re.compile(r"[0-9a-f]{64}")
+
+
+def _signature(paths: Iterable[Path]) -> tuple:
+    out = []
+    for p in paths:
+        try:
+            st = p.stat()
+        except OSError:
+            out.append((str(p), None))
+        else:
+            out.append((str(p), st.st_size, st.st_mtime_ns, st.st_ino))
+    return tuple(out)
+
+
+def _sha256_file(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def _safe_relative(folder: Path, rel) -> Path | None:
+    """``folder / rel`` if ``rel`` is a plain relative path that stays inside ``folder``."""
+    if not isinstance(rel, str) or not rel or "\\" in rel or "\0" in rel:
+        return None
+    parts = Path(rel).parts
+    if Path(rel).is_absolute() or any(p in ("..", ".") for p in parts):
+        return None
+    path = folder / rel
     try:
-        meta = json.loads((Path(folder) / "unit.json").read_text(encoding="utf-8"))
-    except (OSError, ValueError):
-        return False
-    return isinstance(meta, dict) and meta.get("key") == key
+        if not path.resolve().is_relative_to(folder.resolve()):
+            return None  # a symbolic link that leads outside the unit's folder
+    except (OSError, RuntimeError):
+        return None
+    return path
+
+
+def check_unit(folder: str | os.PathLike, key: str) -> tuple[bool, list[str]]:
+    """Whether ``folder`` holds the finished, intact results of the unit with ``key``.
+
+    Returns ``(complete, problems)``. A folder without ``unit.json`` is simply unfinished
+    (``problems`` empty). Otherwise every result file that ``unit.json`` records must exist
+    inside the folder and have the SHA-256 recorded there; each one that does not is a problem
+    (``"evaluation.npz: missing"``, ``"curve.npz: altered or truncated (its SHA-256 differs
+    from unit.json)"``) and the unit is not complete.
+    """
+    folder = Path(folder)
+    meta_path = folder / "unit.json"
+    try:
+        raw = meta_path.read_bytes()
+    except FileNotFoundError:
+        return False, []
+    except OSError as err:
+        return False, [f"unit.json: unreadable ({err.strerror or err})"]
+    try:
+        meta = json.loads(raw.decode("utf-8"))
+    except (UnicodeDecodeError, ValueError):
+        return False, ["unit.json: not valid JSON"]
+    if not isinstance(meta, dict) or not isinstance(meta.get("files"), dict):
+        return False, ["unit.json: not a unit record (no 'files' table)"]
+    if meta.get("key") != key:
+        return False, [f"unit.json: belongs to another key ({meta.get('key')!r}, not {key!r})"]
+    files = meta["files"]
+    paths = {}
+    problems = []
+    for rel, digest in files.items():
+        path = _safe_relative(folder, rel)
+        if path is None:
+            problems.append(f"{rel!r}: a file name outside the unit's folder")
+        elif not isinstance(digest, str) or not _HEX64.fullmatch(digest):
+            problems.append(f"{rel}: no valid SHA-256 recorded in unit.json")
+        else:
+            paths[rel] = path
+    if problems:
+        return False, problems
+    signature = _signature([meta_path, *paths.values()])
+    memo_key = str(folder.resolve())
+    with _VERIFIED_LOCK:
+        memo = _VERIFIED.get(memo_key)
+    if memo is not None and memo[0] == signature and memo[1] == key:
+        return not memo[2], list(memo[2])
+    for rel, path in paths.items():
+        try:
+            actual = _sha256_file(path)
+        except FileNotFoundError:
+            problems.append(f"{rel}: missing")
+            continue
+        except OSError as err:
+            problems.append(f"{rel}: unreadable ({err.strerror or err})")
+            continue
+        if actual != files[rel]:
+            problems.append(f"{rel}: altered or truncated (its SHA-256 differs from unit.json)")
+    with _VERIFIED_LOCK:
+        _VERIFIED[memo_key] = (signature, key, tuple(problems))
+    return not problems, problems
+
+
+def is_complete(folder: Path, key: str) -> bool:
+    """Whether ``folder`` holds the finished and intact results of the unit with ``key``."""
+    return check_unit(folder, key)[0]
+
+
+def discard_results(folder: Path) -> None:
+    """Remove ``unit.json`` and the result files it records (the folder is then recomputed)."""
+    folder = Path(folder)
+    try:
+        meta = json.loads((folder / "unit.json").read_text(encoding="utf-8"))
+        files = list(meta.get("files", {})) if isinstance(meta, dict) else []
+    except (OSError, ValueError, AttributeError):
+        files = []
+    (folder / "unit.json").unlink(missing_ok=True)  # first: the folder is unfinished from now on
+    for rel in files:
+        path = _safe_relative(folder, rel)
+        if path is not None and path.is_file():
+            path.unlink(missing_ok=True)
+    with _VERIFIED_LOCK:
+        _VERIFIED.pop(str(folder.resolve()), None)
 
 
 def result_files(folder: Path) -> dict[str, str]:
@@ -467,11 +614,16 @@ def run_unit(task: Mapping, sink: Callable[[tuple], None] | None = None) -> dict
     t0 = time.perf_counter()
     try:
         with _folder_lock(folder):
-            if is_complete(folder, task["key"]):
+            complete, problems = check_unit(folder, task["key"])
+            if complete:
                 return {"name": name, "status": "cached", "wall_time_s": 0.0, "error": None}
+            if problems:  # a finished unit whose files do not match: computed again from scratch
+                discard_results(folder)
             for d, path in task["inputs"].items():
-                if not is_complete(Path(path), task["input_keys"][d]):
-                    raise PipelineError(f"input {d!r} of {name!r} is not complete")
+                ok, why = check_unit(Path(path), task["input_keys"][d])
+                if not ok:
+                    detail = f" ({'; '.join(why)})" if why else ""
+                    raise PipelineError(f"input {d!r} of {name!r} is not complete{detail}")
             progress = _Throttled(name, sink) if sink is not None else None
             if sink is not None:
                 sink(("start", name))
@@ -681,6 +833,8 @@ class RunReport:
 
     cached: list[str] = field(default_factory=list)
     computed: list[str] = field(default_factory=list)
+    damaged: dict[str, list[str]] = field(default_factory=dict)
+    """finished units whose saved files failed their SHA-256 check (recomputed): name → problems"""
     failed: dict[str, str] = field(default_factory=dict)
     skipped: list[str] = field(default_factory=list)
     wall_time_s: float = 0.0
@@ -697,12 +851,15 @@ def execute(
     executor,
     *,
     display=None,
+    on_damaged: Callable[[str, list[str]], None] | None = None,
 ) -> RunReport:
     """Compute every unit of ``names`` (default: all) that is not complete, inputs first.
 
     Units whose inputs are all complete run concurrently; a failed unit is reported and the units
     that read it are skipped; everything else still runs. ``display`` (optional) gets
-    ``unit_started/unit_progress/unit_finished`` calls from this thread.
+    ``begin/unit_queued/unit_finished/end`` calls from this thread. A finished unit whose saved
+    files fail their SHA-256 check (:func:`check_unit`) is recomputed, and reported first to
+    ``on_damaged(name, problems)`` and in :attr:`RunReport.damaged`.
     """
     t0 = time.perf_counter()
     names = plan.subset(plan.units) if names is None else plan.subset(names)
@@ -710,11 +867,16 @@ def execute(
     done: set[str] = set()
     todo: list[str] = []
     for n in names:
-        if plan.is_complete(n):
+        complete, problems = plan.check(n)
+        if complete:
             done.add(n)
             report.cached.append(n)
         else:
             todo.append(n)
+            if problems:
+                report.damaged[n] = problems
+                if on_damaged is not None:
+                    on_damaged(n, problems)
     todo = interleave_kinds(plan, todo)
     if display is not None:
         display.begin(
@@ -819,9 +981,12 @@ class DrawContext:
     def require(self, name: str) -> Path:
         """The result folder of unit ``name``; a clear error when it has not been computed."""
         u = self[name]
-        if not u.complete:
+        complete, problems = check_unit(u.dir, u.key)
+        if not complete:
+            why = f" ({'; '.join(problems)})" if problems else ""
             raise FileNotFoundError(
-                f"the results of {name!r} are missing in {u.dir}; run `python -m pisrl.experiments.replicate`"
+                f"the results of {name!r} are missing in {u.dir}{why}; "
+                "run `python -m pisrl.experiments.replicate`"
             )
         return u.dir
 

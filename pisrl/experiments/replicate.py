@@ -24,11 +24,13 @@ yet simply has no units, and the table says so.
 from __future__ import annotations
 
 import argparse
+import atexit
 import contextlib
 import fnmatch
 import importlib
 import importlib.util
 import os
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -359,6 +361,10 @@ def parse_figures(text: str | None) -> list[str]:
     """``"7,10"`` → ``["7", "10"]``; ``None`` → every figure. Unknown ids raise PipelineError."""
     if text is None or text.strip().lower() == "all":
         return list(FIGURES)
+    if not text.replace(",", "").strip():
+        raise PipelineError(
+            f"--figures is empty; give comma-separated figures of {', '.join(FIGURES)}, or 'all'"
+        )
     ids = [t.strip().lower().removeprefix("fig").lstrip("0") or "0" for t in text.split(",")]
     ids = [i for i in ids if i]
     bad = [i for i in ids if i not in FIGURES]
@@ -414,6 +420,83 @@ def run_script(script: Path, index: Path, out: Path, profile: str, log_dir: Path
     return f"{last} (log: {log})"
 
 
+#: The files of the verdict table that :func:`pisrl.experiments.report.write_report` writes.
+REPORT_FILES = ("REPLICATION.md", "replication.csv", "replication-samples.npz")
+#: In the output folder: which files each draw script wrote the last time it succeeded.
+DRAW_RECORD = ".draw-record.json"
+
+
+def _fresh_staging(out: Path, what: str) -> Path:
+    staging = out / f".staging-{what}"
+    shutil.rmtree(staging, ignore_errors=True)
+    staging.mkdir(parents=True)
+    return staging
+
+
+def _publish(staging: Path, out: Path) -> list[str]:
+    """Move every file of ``staging`` into ``out`` (each by an atomic rename); their names."""
+    moved = []
+    for f in sorted(staging.rglob("*")):
+        if f.is_file():
+            rel = f.relative_to(staging)
+            (out / rel).parent.mkdir(parents=True, exist_ok=True)
+            os.replace(f, out / rel)
+            moved.append(rel.as_posix())
+    return moved
+
+
+def _draw_staged(script: Path, index: Path, opts, log_dir: Path) -> tuple[str | None, list[str]]:
+    """Run a draw script into a staging folder of ``opts.out``; publish its files on success.
+
+    A failed script publishes nothing, so a figure in the output folder is always the whole
+    output of one successful draw. Returns (error or None, the files published).
+    """
+    staging = _fresh_staging(opts.out, script.stem)
+    try:
+        err = run_script(script, index, staging, opts.profile.name, log_dir)
+        return err, ([] if err is not None else _publish(staging, opts.out))
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)
+
+
+def _read_draw_record(out: Path) -> dict[str, list[str]]:
+    try:
+        scripts = storage.read_json(out / DRAW_RECORD).get("scripts", {})
+    except (OSError, ValueError, AttributeError):
+        return {}
+    if not isinstance(scripts, dict):
+        return {}
+    return {
+        str(k): [f for f in v if isinstance(f, str)]
+        for k, v in scripts.items()
+        if isinstance(v, list)
+    }
+
+
+def _index_for_drawing(plan: Plan, opts, extra: dict) -> Path:
+    """The plan's index for the draw scripts, without writing to the cache when it is current.
+
+    ``--only-draw`` must work on a read-only cache: the index is rewritten only when its content
+    changes, and when the cache cannot be written a copy with absolute folders is put in a
+    temporary folder instead.
+    """
+    path = plan.index_path(opts.profile.name, opts.root_seed)
+    index = plan.index(profile=opts.profile.name, root_seed=opts.root_seed, extra=extra)
+    text = storage.dumps_json(index)
+    with contextlib.suppress(OSError):
+        if path.read_text(encoding="utf-8") == text:
+            return path
+    try:
+        return storage.atomic_write_text(path, text)
+    except OSError:
+        pass
+    for u in index["units"].values():
+        u["dir"] = str(plan.cache / u["dir"])
+    folder = Path(tempfile.mkdtemp(prefix="pisrl-index-"))
+    atexit.register(shutil.rmtree, folder, True)
+    return storage.atomic_write_json(folder / "runs" / path.name, index)
+
+
 # ---------------------------------------------------------------------------------------------
 # The command line
 # ---------------------------------------------------------------------------------------------
@@ -422,13 +505,44 @@ class _Parser(argparse.ArgumentParser):
         raise PipelineError(message)
 
 
-def _positive_int(text: str) -> int:
+#: At most this many local worker processes per CPU (more only adds memory and switching).
+JOBS_PER_CPU = 4
+
+
+def max_jobs() -> int:
+    """The largest ``--jobs`` accepted on this machine: :data:`JOBS_PER_CPU` per CPU."""
+    return JOBS_PER_CPU * (os.cpu_count() or 1)
+
+
+def _jobs(text: str) -> int:
     try:
         value = int(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"must be a positive integer, got {text!r}") from None
     if value < 1:
         raise argparse.ArgumentTypeError(f"must be a positive integer, got {value}")
+    if value > max_jobs():
+        shown = text if len(text) <= 24 else text[:20] + "…"
+        raise argparse.ArgumentTypeError(
+            f"must be at most {max_jobs()} ({JOBS_PER_CPU} worker processes per CPU, "
+            f"{os.cpu_count() or 1} CPU(s) here), got {shown}"
+        )
+    return value
+
+
+#: The longest ``--scheduler-timeout`` accepted, in seconds.
+MAX_SCHEDULER_TIMEOUT_S = 3600.0
+
+
+def _timeout(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a number of seconds, got {text!r}") from None
+    if not 0 < value <= MAX_SCHEDULER_TIMEOUT_S:  # NaN fails too
+        raise argparse.ArgumentTypeError(
+            f"must be positive and at most {MAX_SCHEDULER_TIMEOUT_S:g} seconds, got {text}"
+        )
     return value
 
 
@@ -463,9 +577,10 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--jobs",
-        type=_positive_int,
+        type=_jobs,
         default=None,
-        help="local worker processes (default: the number of CPUs)",
+        help=f"local worker processes (default: the number of CPUs; at most {JOBS_PER_CPU} "
+        "per CPU)",
     )
     p.add_argument(
         "--scheduler",
@@ -474,9 +589,10 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--scheduler-timeout",
-        type=float,
+        type=_timeout,
         default=10.0,
-        help="seconds to wait for the scheduler (default: 10)",
+        help="seconds to wait for the scheduler to answer, at most "
+        f"{MAX_SCHEDULER_TIMEOUT_S:g} (default: 10)",
     )
     p.add_argument("--cache", default=None, help="result cache folder (default: ./.pisrl-cache)")
     p.add_argument(
@@ -535,9 +651,9 @@ def parse_options(argv: Sequence[str] | None) -> Options:
     profile = PROFILES[args.profile]
     figures = parse_figures(args.figures)
     root = Path.cwd()
-    cache = Path(args.cache).resolve() if args.cache else (root / ".pisrl-cache")
+    cache = Path(args.cache).expanduser().resolve() if args.cache else (root / ".pisrl-cache")
     if args.out is not None:
-        out = Path(args.out).resolve()
+        out = Path(args.out).expanduser().resolve()
     elif profile.default_out is None:
         out = root / "paper_figures"
     else:
@@ -547,8 +663,6 @@ def parse_options(argv: Sequence[str] | None) -> Options:
             f"paper_figures/ holds the paper profile's output; give the {profile.name} "
             "profile another --out"
         )
-    if not args.scheduler_timeout > 0:
-        raise PipelineError(f"--scheduler-timeout must be positive, got {args.scheduler_timeout}")
     if args.scheduler is not None and args.jobs is not None:
         raise PipelineError("--jobs and --scheduler exclude each other")
     mode = (
@@ -579,6 +693,14 @@ def parse_options(argv: Sequence[str] | None) -> Options:
 
 def _say(text: str) -> None:
     print(text, flush=True)
+
+
+def _report_damaged(name: str, problems: Sequence[str]) -> None:
+    print(
+        f"replicate: unit {name}: {'; '.join(problems)}; computing it again",
+        file=sys.stderr,
+        flush=True,
+    )
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -623,7 +745,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         if executor is None:
             executor = pipeline.LocalExecutor(opts.jobs, on_message=display.message)
         try:
-            report = pipeline.execute(plan, wanted, executor, display=display)
+            report = pipeline.execute(
+                plan, wanted, executor, display=display, on_damaged=_report_damaged
+            )
         finally:
             executor.close()
         computed = len(report.computed)
@@ -650,12 +774,21 @@ def main(argv: Sequence[str] | None = None) -> int:
         if opts.mode == "compute":
             return 0
     else:
-        missing = [n for n in plan.subset(wanted) if not plan.is_complete(n)]
-        if missing:
-            raise PipelineError(
-                f"{len(missing)} result(s) missing (e.g. {missing[0]}); run without --only-draw"
-            )
-        plan.write_index(opts.profile.name, opts.root_seed, {"last_compute": previous})
+        missing, damaged = [], []
+        for n in plan.subset(wanted):
+            complete, problems = plan.check(n)
+            if problems:
+                damaged.append(f"{n} ({'; '.join(problems)})")
+            elif not complete:
+                missing.append(n)
+        if missing or damaged:
+            parts = []
+            if missing:
+                parts.append(f"{len(missing)} result(s) missing (e.g. {missing[0]})")
+            if damaged:
+                parts.append(f"{len(damaged)} damaged, treated as missing: {', '.join(damaged)}")
+            raise PipelineError(f"{'; '.join(parts)}; run without --only-draw")
+        index_path = _index_for_drawing(plan, opts, {"last_compute": previous})
 
     # Draw: every script of the selected figures, then the table.
     log_dir = opts.cache / "logs" / opts.profile.name
@@ -666,16 +799,30 @@ def main(argv: Sequence[str] | None = None) -> int:
         jobs.extend(scripts[fid])
     failures = []
     t_draw = time.perf_counter()
+    record = _read_draw_record(opts.out)
     with ThreadPoolExecutor(max_workers=max(1, min(len(jobs), opts.jobs))) as pool:
         outcomes = list(
             pool.map(
-                lambda s: (s, run_script(s, index_path, opts.out, opts.profile.name, log_dir)),
+                lambda s: (s, *_draw_staged(s, index_path, opts, log_dir)),
                 jobs,
             )
         )
-    for script, err in outcomes:
-        if err is not None:
-            failures.append(f"replicate: {script.relative_to(opts.root)} failed: {err}")
+    stale: dict[str, list[str]] = {}
+    for script, err, produced in outcomes:
+        rel = script.relative_to(opts.root).as_posix()
+        if err is None:
+            record[script.stem] = produced
+            continue
+        old = sorted(
+            set(record.get(script.stem, [])) | {p.name for p in opts.out.glob(f"{script.stem}.*")}
+        )
+        old = [f for f in old if (opts.out / f).is_file()]
+        if old:
+            stale[rel] = old
+            err += f"; these files in {opts.out} are from an earlier draw: {', '.join(old)}"
+        failures.append(f"replicate: {rel} failed: {err}")
+    with contextlib.suppress(OSError):
+        storage.atomic_write_json(opts.out / DRAW_RECORD, {"scripts": record})
     from pisrl.experiments import report as report_module
 
     run_info = {
@@ -685,18 +832,35 @@ def main(argv: Sequence[str] | None = None) -> int:
             ["python -m pisrl.experiments.replicate", *(sys.argv[1:] if argv is None else argv)]
         ),
         "last_compute": previous,
+        "failed_scripts": {
+            o[0].relative_to(opts.root).as_posix(): stale.get(
+                o[0].relative_to(opts.root).as_posix(), []
+            )
+            for o in outcomes
+            if o[1] is not None
+        },
     }
+    staging = _fresh_staging(opts.out, "report")
     try:
-        report_module.write_report(index_path, opts.out, run_info)
+        report_module.write_report(index_path, staging, run_info)
+        _publish(staging, opts.out)
     except Exception as err:  # noqa: BLE001 - reported as one line, the traceback in the log
         log = log_dir / "report.log"
         import traceback
 
         with contextlib.suppress(OSError):
             storage.atomic_write_text(log, traceback.format_exc())
+        removed = []
+        for name in REPORT_FILES:  # an older table must not pass for this draw's
+            with contextlib.suppress(OSError):
+                (opts.out / name).unlink()
+                removed.append(name)
+        note = f"; removed the earlier draw's {', '.join(removed)}" if removed else ""
         failures.append(
-            f"replicate: the verdict table failed: {type(err).__name__}: {err} (log: {log})"
+            f"replicate: the verdict table failed: {type(err).__name__}: {err} (log: {log}){note}"
         )
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)
     _say(
         f"draw: {len(jobs) - len([f for f in failures if 'table' not in f])} of {len(jobs)} "
         f"script(s) and the table in {pipeline.format_duration(time.perf_counter() - t_draw)} "
@@ -709,7 +873,13 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 def cli(argv: Sequence[str] | None = None) -> int:
-    """:func:`main` with every error as one line on stderr and a non-zero exit status."""
+    """:func:`main` with every error as one line on stderr and a non-zero exit status.
+
+    Sets ``NUMBA_CACHE_DIR`` to a per-user folder when it is unset
+    (:func:`pisrl.experiments.pipeline.configure_numba_cache`), so that numba's compiled kernels
+    are cached outside the installed package.
+    """
+    pipeline.configure_numba_cache()
     try:
         return main(argv)
     except PipelineError as err:
