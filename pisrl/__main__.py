@@ -2,6 +2,6 @@
 
 import sys
 
-from pisrl.experiments.replicate import main
+from pisrl.experiments.replicate import cli
 
-sys.exit(main())
+sys.exit(cli())

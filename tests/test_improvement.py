@@ -445,8 +445,8 @@ def test_compute_unit_reads_the_step1_case_base(step2_start, tmp_path):
 _KILLED_RUN = """
 import sys
 import numpy as np
-from pisrl.algorithm import fig6_improvement as improvement
 from pisrl.algorithm.casebase import CaseBase
+from pisrl.experiments import step2
 cb = CaseBase.load(sys.argv[1])
 config = step2.ImprovementConfig.from_dict(__import__("json").loads(sys.argv[2]))
 step2.run(config, 8, sys.argv[3], initial_case_base=cb,

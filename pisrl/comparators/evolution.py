@@ -71,7 +71,6 @@ Randomness (SPEC 7)
 
 from __future__ import annotations
 
-import json
 import math
 import time
 from collections.abc import Callable
@@ -582,6 +581,36 @@ class _RunState:
             wall_time_s=float(d["wall_time_s"]),
         )
 
+    def check(self, config: EvolutionConfig) -> None:
+        """Raise ``storage.CheckpointError`` unless the restored state adds up: every log has one
+        entry per episode, the counters are the sums of the log, the search distribution has
+        the size of the controller and a positive finite step size."""
+        n = self.episodes
+        for k in self.LOG_KEYS:
+            if len(self.log[k]) != n:
+                raise storage.CheckpointError(
+                    f"the log {k!r} has {len(self.log[k])} entries, not {n}"
+                )
+        if self.steps_done != int(np.sum(self.log["steps"], dtype=np.int64)):
+            raise storage.CheckpointError("steps_done is not the sum of the episodes' steps")
+        if self.crashes != int(np.sum(self.log["crashed"])):
+            raise storage.CheckpointError("crashes is not the number of crashed episodes")
+        size = Layout(config.network, config.hidden).size
+        es = self.es
+        shapes = (
+            es.mean.shape,
+            es.C.shape,
+            es.p_sigma.shape,
+            es.p_c.shape,
+            self.best["theta"].shape,
+        )
+        if any(shape != (size,) for shape in shapes):
+            raise storage.CheckpointError(f"the search distribution is not of size {size}")
+        if not (math.isfinite(es.sigma) and es.sigma > 0 and np.all(np.isfinite(es.C))):
+            raise storage.CheckpointError("the step size or the variances are not finite")
+        if not 0 <= es.generation == len(self.per_generation["sigma"]):
+            raise storage.CheckpointError("the generation does not match the per-generation log")
+
     def add(self, theta, ret: float, steps: int, crashed: bool, candidate: int) -> None:
         """Log one flown episode; keep the best candidate (strictly higher return replaces)."""
         for k, v in zip(
@@ -594,6 +623,14 @@ class _RunState:
         self.crashes += bool(crashed)
         if ret > self.best["return"]:
             self.best = {"theta": theta.copy(), "return": float(ret), "episode": self.episodes - 1}
+
+
+def _restored(cls, config, saved: dict):
+    """The run state of a checkpoint (:func:`pisrl.experiments.storage.read_checkpoint`),
+    checked."""
+    state = cls.from_json(config, saved)
+    state.check(config)
+    return state
 
 
 def _identity(config: EvolutionConfig, seed: int) -> dict:
@@ -660,7 +697,7 @@ def run(
     identity = _identity(config, seed)
     result_path = out_dir / RESULT
     if result_path.exists():
-        saved = storage.read_json(result_path)
+        saved = storage.read_json(result_path, ("format", "config", "seed"), "evolution result")
         _check_identity(saved, identity, result_path)
         return EvolutionResult.from_summary(out_dir, saved)
 
@@ -669,12 +706,12 @@ def run(
     wind = helicopter.as_wind(config.mdp)
     lam, budget = config.lam, config.budget_steps
     children = np.random.SeedSequence(seed).spawn(4)  # init, mutation, gusts, evaluation
-    ckpt_path = out_dir / CHECKPOINT
-    if ckpt_path.exists():
-        saved = storage.read_json(ckpt_path)
-        _check_identity(saved, identity, ckpt_path)
-        state = _RunState.from_json(config, saved)
-    else:
+    state = storage.read_checkpoint(
+        out_dir,
+        lambda saved, paths: _restored(_RunState, config, saved),
+        check_identity=lambda saved, path: _check_identity(saved, identity, path),
+    )
+    if state is None:  # no checkpoint, or one that failed its checks (discarded, with a warning)
         state = _RunState.fresh(config, children)
     elapsed0 = state.wall_time_s
     version = storage.code_version()
@@ -709,8 +746,9 @@ def run(
             if state.episodes >= next_checkpoint and state.steps_done < budget:
                 next_checkpoint = (state.episodes // every + 1) * every
                 state.wall_time_s = elapsed0 + time.perf_counter() - t0
-                ckpt = {**identity, **state.to_json(), "code_version": version}
-                storage.atomic_write_text(ckpt_path, json.dumps(ckpt, sort_keys=True))
+                storage.write_checkpoint(
+                    out_dir, {**identity, **state.to_json(), "code_version": version}
+                )
     state.wall_time_s = elapsed0 + time.perf_counter() - t0
     return _finish(config, identity, state, layout, wind, children[3], out_dir)
 

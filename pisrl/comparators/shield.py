@@ -67,7 +67,6 @@ learning and not counted in the learning budget (they never crash; their steps a
 
 from __future__ import annotations
 
-import json
 import math
 import time
 from dataclasses import dataclass
@@ -433,6 +432,12 @@ class _ShieldState(ev._RunState):
         state.teacher_steps = int(d["teacher_steps"])
         return state
 
+    def check(self, config) -> None:
+        super().check(config)
+        took = sum(1 for t in self.log["takeover"] if t >= 0)
+        if self.takeovers != took or self.teacher_steps != sum(self.log["teacher_steps"]):
+            raise storage.CheckpointError("the takeover counters are not the sums of the log")
+
     def add_shielded(self, theta, flown: tuple, candidate: int, cases: int) -> None:
         """Log one shielded episode; keep the best candidate by fitness (strictly higher)."""
         ret, fit, steps, crashed, takeover, teacher_steps = flown
@@ -472,7 +477,7 @@ def run(config: ShieldConfig, seed: int, out_dir: Path, *, progress=None) -> ev.
     identity = _identity(config, seed)
     result_path = out_dir / RESULT
     if result_path.exists():
-        saved = storage.read_json(result_path)
+        saved = storage.read_json(result_path, ("format", "config", "seed"), "shield result")
         ev._check_identity(saved, identity, result_path)
         return ev.EvolutionResult.from_summary(out_dir, saved)
 
@@ -481,16 +486,25 @@ def run(config: ShieldConfig, seed: int, out_dir: Path, *, progress=None) -> ev.
     wind = helicopter.as_wind(config.mdp)
     lam, budget = config.lam, config.budget_steps
     children = np.random.SeedSequence(seed).spawn(5)  # evolution's four, then seed_flights
-    ckpt_path = out_dir / CHECKPOINT
-    if ckpt_path.exists():
-        saved = storage.read_json(ckpt_path)
-        ev._check_identity(saved, identity, ckpt_path)
-        state = _ShieldState.from_json(config, saved)
-        cases = None
-        if saved.get("cases_file"):
-            cases = cbm.CaseBase.load(out_dir / saved["cases_file"])
-        shield = Shield(config, cases)
-    else:
+
+    def restore(saved, paths):
+        state = ev._restored(_ShieldState, config, saved)
+        safety = config.shield == "safety"
+        if safety != ("cases" in paths):
+            raise storage.CheckpointError("its visited states do not match the shield's kind")
+        cases = cbm.CaseBase.load(paths["cases"]) if safety else None
+        if safety and len(cases) != (state.log["cases"][-1] if state.episodes else len(cases)):
+            raise storage.CheckpointError("its visited states do not match its log")
+        return state, Shield(config, cases)
+
+    resumed = storage.read_checkpoint(
+        out_dir,
+        restore,
+        check_identity=lambda saved, path: ev._check_identity(saved, identity, path),
+    )
+    if resumed is not None:
+        state, shield = resumed
+    else:  # no checkpoint, or one that failed its checks (discarded, with a warning)
         state = _ShieldState.fresh(config, children[:4])
         shield = Shield(config)
         state.seed_steps = shield.seed(wind, np.random.default_rng(children[4]))
@@ -529,13 +543,13 @@ def run(config: ShieldConfig, seed: int, out_dir: Path, *, progress=None) -> ev.
 
 def _checkpoint(out_dir: Path, identity: dict, state: _ShieldState, shield: Shield) -> None:
     ckpt = {**identity, **state.to_json(), "code_version": storage.code_version()}
+    files = {}
     if shield.kind == _KIND["safety"]:
-        name = _cases_name(state.episodes)
-        storage.atomic_write_bytes(out_dir / name, shield.cases.to_npz_bytes())
-        ckpt["cases_file"] = name
-    storage.atomic_write_text(out_dir / CHECKPOINT, json.dumps(ckpt, sort_keys=True))
+        files["cases"] = out_dir / _cases_name(state.episodes)
+        storage.atomic_write_bytes(files["cases"], shield.cases.to_npz_bytes())
+    storage.write_checkpoint(out_dir, ckpt, files)
     for old in out_dir.glob("checkpoint-cases-*.npz"):
-        if old.name != ckpt.get("cases_file"):
+        if "cases" not in files or old.name != files["cases"].name:
             old.unlink(missing_ok=True)
 
 

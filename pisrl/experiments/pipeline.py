@@ -410,30 +410,6 @@ def _signature(paths: Iterable[Path]) -> tuple:
     return tuple(out)
 
 
-def _sha256_file(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
-
-
-def _safe_relative(folder: Path, rel) -> Path | None:
-    """``folder / rel`` if ``rel`` is a plain relative path that stays inside ``folder``."""
-    if not isinstance(rel, str) or not rel or "\\" in rel or "\0" in rel:
-        return None
-    parts = Path(rel).parts
-    if Path(rel).is_absolute() or any(p in ("..", ".") for p in parts):
-        return None
-    path = folder / rel
-    try:
-        if not path.resolve().is_relative_to(folder.resolve()):
-            return None  # a symbolic link that leads outside the unit's folder
-    except (OSError, RuntimeError):
-        return None
-    return path
-
-
 def check_unit(folder: str | os.PathLike, key: str) -> tuple[bool, list[str]]:
     """Whether ``folder`` holds the finished, intact results of the unit with ``key``.
 
@@ -463,7 +439,7 @@ def check_unit(folder: str | os.PathLike, key: str) -> tuple[bool, list[str]]:
     paths = {}
     problems = []
     for rel, digest in files.items():
-        path = _safe_relative(folder, rel)
+        path = storage.confined_path(folder, rel)
         if path is None:
             problems.append(f"{rel!r}: a file name outside the unit's folder")
         elif not isinstance(digest, str) or not _HEX64.fullmatch(digest):
@@ -480,7 +456,7 @@ def check_unit(folder: str | os.PathLike, key: str) -> tuple[bool, list[str]]:
         return not memo[2], list(memo[2])
     for rel, path in paths.items():
         try:
-            actual = _sha256_file(path)
+            actual = storage.sha256_file(path)
         except FileNotFoundError:
             problems.append(f"{rel}: missing")
             continue
@@ -509,7 +485,7 @@ def discard_results(folder: Path) -> None:
         files = []
     (folder / "unit.json").unlink(missing_ok=True)  # first: the folder is unfinished from now on
     for rel in files:
-        path = _safe_relative(folder, rel)
+        path = storage.confined_path(folder, rel)
         if path is not None and path.is_file():
             path.unlink(missing_ok=True)
     with _VERIFIED_LOCK:

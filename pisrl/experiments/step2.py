@@ -259,7 +259,7 @@ class ImprovementResult:
     @classmethod
     def load(cls, out_dir: str | Path) -> ImprovementResult:
         out_dir = Path(out_dir)
-        summary = storage.read_json(out_dir / "result.json")
+        summary = storage.read_json(out_dir / "result.json", ("identity",), "step-2 result")
         curve = storage.load_npz(out_dir / "curve.npz", CURVE_FIELDS, what="learning curve")
         try:
             wall = float(storage.read_json(out_dir / "checkpoint.json")["wall_time_s"])
@@ -301,20 +301,61 @@ def _write_checkpoint(out_dir, identity, cb, curve, counters, rngs, mc_arrays, w
     curve_path = ck / f"curve-{gen:07d}.npz"
     cb.save(cb_path)
     storage.atomic_write_npz(curve_path, {**_curve_arrays(curve), **mc_arrays})
-    storage.atomic_write_json(
-        out_dir / "checkpoint.json",
+    storage.write_checkpoint(
+        out_dir,
         {
             **identity,
             "counters": counters,
             "generators": {name: storage.generator_state(g) for name, g in rngs.items()},
-            "case_base": cb_path.name,
-            "curve": curve_path.name,
             "wall_time_s": wall,
         },
+        {"case_base": cb_path, "curve": curve_path, "initial": out_dir / INITIAL_CASE_BASE},
     )
     for old in ck.iterdir():  # older generations are no longer named by the checkpoint
         if old.name not in (cb_path.name, curve_path.name):
             old.unlink(missing_ok=True)
+
+
+INITIAL_CASE_BASE = "initial_case_base.npz"
+COUNTERS = (
+    "episode",
+    "learning_episodes",
+    "steps_done",
+    "crashes",
+    "max_total_reward",
+    "initial_size",
+    "first_episode",
+)
+
+
+def _restore(saved: dict, paths: dict) -> tuple:
+    """The state of a checkpoint (see :func:`pisrl.experiments.storage.read_checkpoint`), with
+    its counters checked against its curve: (case base, initial case base, curve, Monte Carlo
+    arrays, counters, generators, wall time)."""
+    cb = CaseBase.load(paths["case_base"])
+    initial = CaseBase.load(paths["initial"])
+    z = storage.load_npz(paths["curve"], CURVE_FIELDS, "curve")
+    curve = {k: z[k].tolist() for k in CURVE_FIELDS}
+    mc_arrays = {k: v for k, v in z.items() if k.startswith("mc_")}
+    counters = {k: saved["counters"][k] for k in COUNTERS}
+    for k, v in counters.items():
+        if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+            raise storage.CheckpointError(f"counter {k} is {v!r}")
+    n = len(curve["episode"])
+    expect = {
+        "learning_episodes": n,
+        "steps_done": int(np.sum(mc_arrays["mc_steps"])) + int(np.sum(z["steps"])),
+        "crashes": int(np.sum(mc_arrays["mc_crashed"])) + int(np.sum(z["crashed"])),
+        "initial_size": len(initial),
+        "episode": counters["first_episode"] + len(mc_arrays["mc_returns"]) + n,
+    }
+    for k, want in expect.items():
+        if counters[k] != want:
+            raise storage.CheckpointError(f"counter {k} is {counters[k]}, its files say {want}")
+    if len(cb) != (int(z["cb_size"][-1]) if n else len(initial)):
+        raise storage.CheckpointError("its case base does not have the size of its curve")
+    rngs = {k: storage.restore_generator(saved["generators"][k]) for k in SEED_CHILDREN}
+    return cb, initial, curve, mc_arrays, counters, rngs, float(saved["wall_time_s"])
 
 
 def _curve_arrays(curve: dict) -> dict:
@@ -349,17 +390,13 @@ def run(
         return result
     t_start = time.perf_counter()
     wind = helicopter.as_wind(config.mdp)
-    ck_path = out_dir / "checkpoint.json"
-    if ck_path.exists():
-        saved = storage.read_json(ck_path)
-        _check_identity(ck_path, saved, identity)
-        cb = CaseBase.load(out_dir / "checkpoint" / saved["case_base"])
-        z = storage.load_npz(out_dir / "checkpoint" / saved["curve"], CURVE_FIELDS, "curve")
-        curve = {k: z[k].tolist() for k in CURVE_FIELDS}
-        mc_arrays = {k: v for k, v in z.items() if k.startswith("mc_")}
-        counters = saved["counters"]
-        rngs = {k: storage.restore_generator(v) for k, v in saved["generators"].items()}
-        wall_before = float(saved["wall_time_s"])
+    # A checkpoint is resumed only when it passes its checks (digests, names inside out_dir,
+    # counters that agree with its curve); otherwise it is discarded with a warning.
+    resumed = storage.read_checkpoint(
+        out_dir, _restore, check_identity=lambda saved, path: _check_identity(path, saved, identity)
+    )
+    if resumed is not None:
+        cb, initial, curve, mc_arrays, counters, rngs, wall_before = resumed
     else:
         children = np.random.SeedSequence(seed).spawn(len(SEED_CHILDREN))
         rngs = {
@@ -369,7 +406,8 @@ def run(
             cb = _step1_case_base(config, rngs["step1"])
         else:
             cb = initial_case_base.copy()
-        cb.save(out_dir / "initial_case_base.npz")  # step 2's start, for Figs. 9/11 and the eval
+        cb.save(out_dir / INITIAL_CASE_BASE)  # step 2's start, for Figs. 9/11 and the eval
+        initial = CaseBase.load(out_dir / INITIAL_CASE_BASE)
         initial_size = len(cb)
         first = int(cb.last_used.max()) + 1 if len(cb) else 0  # D12
         # Fig. 5: the Monte Carlo values, the start of step 2
@@ -452,18 +490,20 @@ def run(
 
     learn_wall = wall_before + time.perf_counter() - t_start
     arrays = _curve_arrays(curve)
-    initial = CaseBase.load(out_dir / "initial_case_base.npz")
     summary = _summarise(config, initial, cb, arrays, mc_arrays, counters, rngs["eval"], wind)
     summary["identity"] = identity
     storage.atomic_write_npz(out_dir / "curve.npz", {**arrays, **mc_arrays})
     cb.save(out_dir / "case_base.npz")
     # Times are state, not results: they stay in checkpoint.json (the pipeline ignores it), so
     # that every result file is a pure function of (config, seed, initial case base).
-    ck = storage.read_json(ck_path)
-    ck["wall_time_s"] = round(wall_before + time.perf_counter() - t_start, 3)
-    ck["learning_wall_time_s"] = round(learn_wall, 3)
-    ck["finished"] = True
-    storage.atomic_write_json(ck_path, ck)
+    storage.update_checkpoint(
+        out_dir,
+        {
+            "wall_time_s": round(wall_before + time.perf_counter() - t_start, 3),
+            "learning_wall_time_s": round(learn_wall, 3),
+            "finished": True,
+        },
+    )
     storage.atomic_write_json(out_dir / "result.json", summary)  # the commit of a finished run
     for old in (out_dir / "checkpoint").iterdir():
         old.unlink(missing_ok=True)

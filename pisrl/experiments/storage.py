@@ -85,12 +85,56 @@ def atomic_write_json(path: str | os.PathLike, obj) -> Path:
     return atomic_write_text(path, dumps_json(obj))
 
 
-def read_json(path: str | os.PathLike):
+def read_json(path: str | os.PathLike, required: Iterable[str] = (), what: str = "file"):
+    """Read a JSON file; with ``required``, it must be an object holding those keys.
+
+    A damaged file is a ``ValueError`` naming it (never a bare ``KeyError`` later on).
+    """
     path = Path(path)
     try:
-        return json.loads(path.read_text(encoding="utf-8"))
-    except json.JSONDecodeError as err:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except (json.JSONDecodeError, UnicodeDecodeError) as err:
         raise ValueError(f"{path} is not valid JSON ({err}); delete it to recompute") from err
+    required = list(required)
+    if required:
+        if not isinstance(data, dict):
+            raise ValueError(
+                f"{path} is not a {what}: a JSON {type(data).__name__}, not an object; "
+                "delete it to recompute"
+            )
+        missing = [k for k in required if k not in data]
+        if missing:
+            raise ValueError(
+                f"{path} is not a {what}: it lacks the keys {missing}; delete it to recompute"
+            )
+    return data
+
+
+def sha256_file(path: str | os.PathLike) -> str:
+    """The SHA-256 (hex) of a file's bytes, read in blocks."""
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def confined_path(folder: str | os.PathLike, name) -> Path | None:
+    """``folder / name`` if ``name`` is a plain relative path that stays inside ``folder``
+    (no ``..``, not absolute, no symbolic link leading out); otherwise None."""
+    if not isinstance(name, str) or not name or "\\" in name or "\0" in name:
+        return None
+    rel = Path(name)
+    if rel.is_absolute() or any(p in ("..", ".") for p in rel.parts):
+        return None
+    folder = Path(folder)
+    path = folder / rel
+    try:
+        if not path.resolve().is_relative_to(folder.resolve()):
+            return None
+    except (OSError, RuntimeError):
+        return None
+    return path
 
 
 def npz_bytes(arrays: Mapping[str, np.ndarray]) -> bytes:
@@ -125,6 +169,141 @@ def load_npz(path: str | os.PathLike, required: Iterable[str] = (), what: str = 
 
 
 # ---------------------------------------------------------------------------------------------
+# Checkpoints: checked before they are trusted
+# ---------------------------------------------------------------------------------------------
+CHECKPOINT = "checkpoint.json"
+
+
+class CheckpointWarning(UserWarning):
+    """A checkpoint failed its checks and was discarded: the run starts over."""
+
+
+class CheckpointError(ValueError):
+    """Raised inside a checkpoint's ``restore`` function for a state that does not add up."""
+
+
+def _canonical_digest(body: Mapping) -> str:
+    text = json.dumps(to_jsonable(body), sort_keys=True, separators=(",", ":"), allow_nan=True)
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def write_checkpoint(
+    out_dir: str | os.PathLike,
+    state: Mapping,
+    files: Mapping[str, str | os.PathLike] | None = None,
+    *,
+    name: str = CHECKPOINT,
+) -> Path:
+    """Write a run's checkpoint (atomically) into ``out_dir/name``.
+
+    ``state`` is the run's JSON state (identity, counters, random states…); ``files`` maps a
+    role to a file inside ``out_dir`` that was written before (a case base, a curve). The file
+    names are stored relative to ``out_dir`` with their SHA-256, and the whole checkpoint gets
+    the SHA-256 of its canonical JSON, so that :func:`read_checkpoint` finds any change.
+    """
+    out_dir = Path(out_dir)
+    table = {}
+    for role, path in (files or {}).items():
+        rel = Path(path).resolve().relative_to(out_dir.resolve()).as_posix()
+        table[role] = {"name": rel, "sha256": sha256_file(out_dir / rel)}
+    body = {k: v for k, v in to_jsonable(state).items() if k not in ("files", "digest")}
+    body["files"] = table
+    body["digest"] = _canonical_digest(body)
+    return atomic_write_text(out_dir / name, json.dumps(body, sort_keys=True, allow_nan=True))
+
+
+def update_checkpoint(out_dir: str | os.PathLike, changes: Mapping, *, name: str = CHECKPOINT):
+    """Rewrite a checkpoint written by :func:`write_checkpoint` with ``changes`` merged into its
+    state (its files, which must not have changed, are recorded again)."""
+    out_dir = Path(out_dir)
+    saved = _sound_checkpoint(out_dir / name)
+    files = {role: out_dir / e["name"] for role, e in saved.pop("files").items()}
+    return write_checkpoint(out_dir, {**saved, **to_jsonable(changes)}, files, name=name)
+
+
+def read_checkpoint(
+    out_dir: str | os.PathLike,
+    restore,
+    *,
+    check_identity=None,
+    name: str = CHECKPOINT,
+):
+    """The restored state of a run's checkpoint, or None when there is none or it is unsound.
+
+    The checks, in order: the file is a JSON object; its recorded digest matches its content
+    (an edited counter or random state fails here); it belongs to this run
+    (``check_identity(saved, path)`` raises a ``ValueError`` for another run's folder, which is
+    a mistake of the caller, not damage, and is not caught); every file it names
+    lies inside ``out_dir`` and has the recorded SHA-256; then ``restore(state, paths)`` (with
+    ``paths`` the role → checked path of each file) rebuilds the run's objects and may raise any
+    exception for a state that does not add up. A checkpoint that fails a check is discarded
+    with a :class:`CheckpointWarning` naming it and the reason, and None is returned: the
+    caller starts the run over, which gives the same bytes as a run that never stopped.
+    """
+    out_dir = Path(out_dir)
+    path = out_dir / name
+    if not path.exists():
+        return None
+    try:
+        saved = _sound_checkpoint(path)
+    except CheckpointError as err:
+        return _discard_checkpoint(path, err)
+    if check_identity is not None:
+        check_identity(saved, path)
+    try:
+        paths = _checkpoint_files(out_dir, saved["files"])
+        return restore(saved, paths)
+    except Exception as err:  # noqa: BLE001 - any failure to restore discards the checkpoint
+        why = err if isinstance(err, CheckpointError) else f"{type(err).__name__}: {err}"
+        return _discard_checkpoint(path, why)
+
+
+def _sound_checkpoint(path: Path) -> dict:
+    try:
+        saved = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
+        raise CheckpointError(f"not readable JSON ({err})") from None
+    if not isinstance(saved, dict):
+        raise CheckpointError("not a JSON object")
+    digest = saved.pop("digest", None)
+    if digest != _canonical_digest(saved):
+        raise CheckpointError("its content does not match its recorded digest (edited?)")
+    if not isinstance(saved.get("files"), dict):
+        raise CheckpointError("no table of files")
+    return saved
+
+
+def _checkpoint_files(out_dir: Path, table: Mapping) -> dict[str, Path]:
+    paths = {}
+    for role, entry in table.items():
+        file = confined_path(out_dir, entry.get("name")) if isinstance(entry, dict) else None
+        if file is None:
+            raise CheckpointError(f"its {role} file is not a name inside {out_dir}")
+        try:
+            actual = sha256_file(file)
+        except OSError as err:
+            raise CheckpointError(f"its {role} file {entry['name']} is unreadable: {err}") from None
+        if actual != entry.get("sha256"):
+            raise CheckpointError(
+                f"its {role} file {entry['name']} does not match its SHA-256 (truncated or altered)"
+            )
+        paths[role] = file
+    return paths
+
+
+def _discard_checkpoint(path: Path, why) -> None:
+    import warnings
+
+    warnings.warn(
+        f"{path}: {why}; the checkpoint is discarded and the run starts over",
+        CheckpointWarning,
+        stacklevel=3,
+    )
+    path.unlink(missing_ok=True)
+    return None
+
+
+# ---------------------------------------------------------------------------------------------
 # Random states (SPEC 7): one root SeedSequence per run, spawned into children
 # ---------------------------------------------------------------------------------------------
 def generator_state(rng: np.random.Generator) -> dict:
@@ -134,7 +313,9 @@ def generator_state(rng: np.random.Generator) -> dict:
 
 def restore_generator(state: Mapping) -> np.random.Generator:
     """A Generator whose bit generator continues exactly from ``state``."""
-    name = state["bit_generator"]
+    name = state["bit_generator"] if isinstance(state, Mapping) else None
+    if name not in {"PCG64", "PCG64DXSM", "MT19937", "Philox", "SFC64"}:
+        raise ValueError(f"not the state of a numpy bit generator: {name!r}")
     bit_generator = getattr(np.random, name)()
     bit_generator.state = dict(state)
     return np.random.Generator(bit_generator)
