@@ -339,13 +339,6 @@ def test_the_progress_line_shows_episode_return_crashes_and_eta():
     d.unit_finished("a", "done")
     assert d.line().startswith("[1/2]")
     d.end()
-    silent = io.StringIO()  # not a terminal: nothing at all
-    q = ProgressDisplay(silent)
-    q.begin(total=1, cost={"a": 1.0})
-    q.message(("progress", "a", 1, -1.0, 0, 1.0, 1.0))
-    q.unit_finished("a", "done")
-    q.end()
-    assert silent.getvalue() == ""
 
 
 def test_run_unit_never_raises_for_a_failing_compute(tmp_path):

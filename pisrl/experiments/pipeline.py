@@ -281,9 +281,15 @@ class Plan:
         self.version = compute_version() if version is None else version
         self.versions: dict[str, str] = {}
         self.keys: dict[str, str] = {}
+        by_compute: dict[str, str] = {}  # units of one compute function share their version
         for name in self._topological():
             u = self.units[name]
-            self.versions[name] = unit_version(u.compute) if version is None else version
+            if version is not None:
+                self.versions[name] = version
+            else:
+                if u.compute not in by_compute:
+                    by_compute[u.compute] = unit_version(u.compute)
+                self.versions[name] = by_compute[u.compute]
             ident = {
                 "kind": u.kind,
                 "config": u.config,
@@ -723,11 +729,20 @@ class LocalExecutor:
             self._queue = None
 
 
-def probe_scheduler(address: str, timeout_s: float) -> None:
-    """Fail with a one-line PipelineError unless a TCP connection to ``address`` opens.
+#: Bytes that the first message of a Dask scheduler (its handshake) holds.
+_DASK_HANDSHAKE_MARKERS = (b"compression", b"pickle-protocol")
 
-    ``address`` is ``[tcp://|tls://]host:port``. Probing with a plain socket first keeps a
-    failed ``distributed.Client`` (whose finaliser prints a traceback) out of the picture.
+
+def probe_scheduler(address: str, timeout_s: float) -> None:
+    """Fail with a one-line PipelineError unless a Dask scheduler answers at ``address`` within
+    ``timeout_s`` seconds.
+
+    ``address`` is ``[tcp://|tls://]host:port``. A Dask scheduler sends its handshake as soon as
+    a connection opens, so over ``tcp://`` the probe waits (until the deadline) for those bytes:
+    a closed port, an HTTP server or a socket that accepts and never answers are all told apart
+    from a scheduler without ever starting a ``distributed.Client`` (which would wait for ever
+    on them, and whose finaliser prints a traceback). Over ``tls://`` only the connection is
+    probed.
     """
     import socket
 
@@ -737,12 +752,63 @@ def probe_scheduler(address: str, timeout_s: float) -> None:
             f"bad scheduler address {address!r}; expected tcp://HOST:PORT, e.g. tcp://127.0.0.1:8786"
         )
     host, port = m.group(2).strip("[]"), int(m.group(3))
+    if port > 65535:
+        raise PipelineError(f"bad scheduler address {address!r}: port {port} is above 65535")
+    deadline = time.monotonic() + timeout_s
     try:
-        with socket.create_connection((host, port), timeout=timeout_s):
-            pass
+        with socket.create_connection((host, port), timeout=timeout_s) as sock:
+            if m.group(1) == "tls":
+                return
+            received = b""
+            while not any(k in received for k in _DASK_HANDSHAKE_MARKERS):
+                left = deadline - time.monotonic()
+                if left <= 0 or len(received) > 65536:
+                    break
+                sock.settimeout(left)
+                try:
+                    chunk = sock.recv(4096)
+                except TimeoutError:
+                    break
+                if not chunk:
+                    break
+                received += chunk
     except OSError as err:
         why = err.strerror or str(err) or type(err).__name__
+        if isinstance(err, TimeoutError):
+            why = f"no connection within {timeout_s:g} s"
         raise PipelineError(f"cannot reach the Dask scheduler at {address}: {why}") from None
+    if not any(k in received for k in _DASK_HANDSHAKE_MARKERS):
+        what = "it answered with something else" if received else "nothing answered"
+        raise PipelineError(
+            f"no Dask scheduler at {address}: the port is open but {what} within "
+            f"{timeout_s:g} s (--scheduler-timeout)"
+        )
+
+
+def _client_within(distributed, address: str, timeout_s: float):
+    """``distributed.Client(address)``, or a PipelineError when it is not up within the time."""
+    box: dict = {}
+
+    def connect():
+        try:
+            box["client"] = distributed.Client(
+                address, timeout=f"{timeout_s}s", set_as_default=False
+            )
+        except BaseException as err:  # noqa: BLE001 - handed to the caller's thread
+            box["error"] = err
+
+    worker = threading.Thread(target=connect, name="pisrl-dask-connect", daemon=True)
+    worker.start()
+    worker.join(timeout_s + 5.0)
+    if worker.is_alive():
+        raise PipelineError(
+            f"cannot reach the Dask scheduler at {address!r}: no answer within {timeout_s:g} s"
+        )
+    if "error" in box:
+        err = box["error"]
+        msg = str(err).splitlines()[0] if str(err) else type(err).__name__
+        raise PipelineError(f"cannot reach the Dask scheduler at {address!r}: {msg}") from None
+    return box["client"]
 
 
 class DaskExecutor:
@@ -761,11 +827,7 @@ class DaskExecutor:
             ) from err
         self._distributed = distributed
         probe_scheduler(address, timeout_s)
-        try:
-            self.client = distributed.Client(address, timeout=f"{timeout_s}s", set_as_default=False)
-        except Exception as err:  # OSError, TimeoutError, ValueError for a malformed address
-            msg = str(err).splitlines()[0] if str(err) else type(err).__name__
-            raise PipelineError(f"cannot reach the Dask scheduler at {address!r}: {msg}") from None
+        self.client = _client_within(distributed, address, timeout_s)
         self.description = f"the Dask scheduler at {address}"
 
     def submit(self, task: Mapping):

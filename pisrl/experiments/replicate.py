@@ -705,6 +705,9 @@ def _report_damaged(name: str, problems: Sequence[str]) -> None:
 def main(argv: Sequence[str] | None = None) -> int:
     t_start = time.perf_counter()
     opts = parse_options(argv)
+    if opts.scheduler is not None and opts.mode in ("all", "compute"):
+        # First, before the plan is built: a wrong address fails within --scheduler-timeout.
+        pipeline.probe_scheduler(opts.scheduler, opts.scheduler_timeout_s)
     plan = Plan(plan_units(opts.profile, opts.root_seed), opts.cache)
     wanted = [n for n in plan.units if any(FIGURES[f].needs(n) for f in opts.figures)]
     if opts.units is not None:
