@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -22,7 +23,7 @@ from pisrl.algorithm import fig4_management as management
 from pisrl.algorithm import fig5_montecarlo as montecarlo
 from pisrl.algorithm.casebase import CaseBase
 from pisrl.algorithm.fig6_improvement import EpisodeBuffers, learning_episode
-from pisrl.experiments import step2
+from pisrl.experiments import step2, storage
 from pisrl.experiments.step2 import ImprovementConfig
 from pisrl.sim.helicopter import EPISODE_STEPS, MAX_ACTION
 from pisrl.sim.teacher import teacher_action
@@ -446,7 +447,7 @@ _KILLED_RUN = """
 import sys
 import numpy as np
 from pisrl.algorithm.casebase import CaseBase
-from pisrl.experiments import step2
+from pisrl.experiments import step2, storage
 cb = CaseBase.load(sys.argv[1])
 config = step2.ImprovementConfig.from_dict(__import__("json").loads(sys.argv[2]))
 step2.run(config, 8, sys.argv[3], initial_case_base=cb,
@@ -479,3 +480,53 @@ def test_a_killed_process_resumes_to_the_same_bytes(step2_start, tmp_path):
         assert proc.returncode == -signal.SIGKILL
     subprocess.run(args, check=True, capture_output=True)
     assert result_bytes(tmp_path / "cut") == result_bytes(tmp_path / "whole")
+
+
+# -- a checkpoint is checked before it is resumed ----------------------------------------------
+@pytest.fixture(scope="module")
+def step2_cut(step2_start, tmp_path_factory):
+    """A clean run, and the same run stopped after its checkpoint at learning episode 2."""
+    config = config_for(step2_start, budget_steps=6000 * 6, checkpoint_every=2)
+    base = tmp_path_factory.mktemp("step2-cut")
+    step2.run(config, 3, base / "whole", initial_case_base=step2_start)
+
+    def stop(episode, *_):
+        if episode == 3:
+            raise Interrupt
+
+    with pytest.raises(Interrupt):
+        step2.run(config, 3, base / "cut", initial_case_base=step2_start, progress=stop)
+    return config, base
+
+
+def _resign_counter(path):
+    saved = json.loads(path.read_text())
+    saved.pop("digest")
+    saved["counters"]["crashes"] += 1
+    saved["digest"] = storage._canonical_digest(saved)
+    path.write_text(json.dumps(saved))
+
+
+@pytest.mark.parametrize(
+    ("damage", "why"),
+    [
+        (lambda d: (d / "initial_case_base.npz").write_bytes(b"PK\x03"), "initial file"),
+        (lambda d: _resign_counter(d / "checkpoint.json"), "counter crashes"),
+    ],
+    ids=["truncated-initial-case-base", "edited-counter"],
+)
+def test_an_unsound_checkpoint_is_discarded_before_the_learning_run(
+    step2_start, step2_cut, tmp_path, damage, why
+):
+    config, base = step2_cut
+    out = tmp_path / "run"
+    shutil.copytree(base / "cut", out)
+    damage(out)
+    seen = []
+    with pytest.warns(storage.CheckpointWarning, match=why):
+        step2.run(config, 3, out, initial_case_base=step2_start, progress=lambda *a: seen.append(a))
+    assert seen[0][0] == 1  # started over: nothing was learned from the damaged state
+    assert result_bytes(out) == result_bytes(base / "whole")
+    assert (out / "initial_case_base.npz").read_bytes() == (
+        base / "whole" / "initial_case_base.npz"
+    ).read_bytes()

@@ -66,6 +66,7 @@ import os
 import platform
 import queue as queue_module
 import re
+import shutil
 import threading
 import time
 import traceback
@@ -482,7 +483,8 @@ def is_complete(folder: Path, key: str) -> bool:
 
 
 def discard_results(folder: Path) -> None:
-    """Remove ``unit.json`` and the result files it records (the folder is then recomputed)."""
+    """Remove ``unit.json``, the result files it records and any ``checkpoint*`` left by the
+    finished run, so that the unit is computed again from scratch."""
     folder = Path(folder)
     try:
         meta = json.loads((folder / "unit.json").read_text(encoding="utf-8"))
@@ -494,6 +496,11 @@ def discard_results(folder: Path) -> None:
         path = storage.confined_path(folder, rel)
         if path is not None and path.is_file():
             path.unlink(missing_ok=True)
+    for leftover in folder.glob("checkpoint*"):
+        if leftover.is_dir() and not leftover.is_symlink():
+            shutil.rmtree(leftover, ignore_errors=True)
+        else:
+            leftover.unlink(missing_ok=True)
     with _VERIFIED_LOCK:
         _VERIFIED.pop(str(folder.resolve()), None)
 

@@ -17,6 +17,12 @@ plan's index) and ``PISRL_OUT`` (the output folder) in its environment, reads th
 and writes its PNG, data and manifest; then :mod:`pisrl.experiments.report` writes ``REPLICATION.md`` and
 ``replication.csv``. Run from the repository root (the scripts are found in ``./replication``).
 
+Errors are one line on stderr (exit status 2 for bad input). Progress goes to stderr
+(:mod:`pisrl.experiments.progress`): a live line in a terminal, plain lines in a log. Each draw
+script writes into a staging folder whose files are moved into the output folder only when it
+succeeds; a failed script's older files are named as stale, on stderr and in ``REPLICATION.md``.
+:func:`cli` sets ``NUMBA_CACHE_DIR`` to a per-user folder when it is unset.
+
 The plan of a profile is built from the modules that exist: a learner that is not in the package
 yet simply has no units, and the table says so.
 """
