@@ -107,7 +107,7 @@ def test_only_draw_without_results_says_what_to_do(tmp_path):
 def test_the_list_shows_every_unit_with_its_state(computed):
     r = replicate(*SMALL, "--list", "--cache", str(computed))
     assert r.returncode == 0
-    lines = r.stdout.strip().splitlines()
+    lines = [ln for ln in r.stdout.strip().splitlines() if not ln.startswith("to compute:")]
     assert len(lines) == 20 and all(line.startswith("done") for line in lines)
 
 

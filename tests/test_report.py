@@ -6,7 +6,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pisrl.experiments import report, stats, storage
+from pisrl.experiments import pipeline, report, stats, storage
 from pisrl.experiments.pipeline import Plan, Unit
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -66,7 +66,9 @@ def fake_unit(plan: Plan, name: str, files: dict) -> None:
             storage.atomic_write_npz(folder / fname, content)
         else:
             storage.atomic_write_json(folder / fname, content)
-    storage.atomic_write_json(folder / "unit.json", {"key": plan.keys[name]})
+    # as the pipeline writes it: the key and the SHA-256 of every result file
+    meta = {"key": plan.keys[name], "files": pipeline.result_files(folder)}
+    storage.atomic_write_json(folder / "unit.json", meta)
 
 
 def curve(n, crash_at=(), ret=-1000.0, steps=6000):

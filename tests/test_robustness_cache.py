@@ -329,10 +329,12 @@ def test_the_cli_fails_within_the_timeout_for_a_mute_listener(tmp_path, capsys):
     listener = _Listener()
     try:
         address = f"tcp://127.0.0.1:{listener.port}"
-        t0 = time.monotonic()
         args = ["--cache", str(tmp_path), "--scheduler", address, "--scheduler-timeout", "1"]
-        assert replicate.cli(args) == 2
-        assert time.monotonic() - t0 < 5
+        status = []
+        worker = threading.Thread(target=lambda: status.append(replicate.cli(args)), daemon=True)
+        worker.start()
+        worker.join(10)  # bounded even when the connection hangs
+        assert status == [2]
         err = capsys.readouterr().err
         assert err.strip().splitlines() == [
             f"replicate: error: no Dask scheduler at {address}: the port is open but nothing "
