@@ -1,4 +1,5 @@
-"""The evolutionary comparator of Fig. 10 (pisrl.comparators.evolution): its invariants and its contract."""
+"""The evolutionary comparator of Fig. 10 (pisrl.comparators.evolution): its invariants and its
+contract."""
 
 from __future__ import annotations
 

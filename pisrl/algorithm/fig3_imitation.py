@@ -22,7 +22,7 @@ The paper's listing (Section II-A), with f the teacher (the competition's baseli
 :func:`imitation_episode` is the body of *Repeat* (one episode), compiled, with a ``# Fig. 3``
 comment on each line of the listing; :func:`imitate` is the outer loop with the stop criterion.
 
-Decisions (numbered as in ``spec/pisrl.md``):
+Decisions (numbered as in ``docs/decisions.md``):
 
 * D2: a case is *used* in an episode when it is the nearest case within θ at some step (its action
   is executed), or when it is created.
