@@ -278,24 +278,35 @@ class _Listener:
         self.reply = reply
         self.accepted = threading.Event()
         self.conns = []
-        threading.Thread(target=self._serve, daemon=True).start()
+        self.stop = threading.Event()
+        self.sock.settimeout(0.05)
+        self.thread = threading.Thread(target=self._serve, daemon=True)
+        self.thread.start()
 
     def _serve(self):
-        while True:
+        while not self.stop.is_set():
             try:
                 conn, _ = self.sock.accept()
-            except OSError:
+            except TimeoutError:
+                continue
+            except OSError:  # closed
                 return
+            conn.settimeout(None)
             self.conns.append(conn)
             self.accepted.set()
             if self.reply is not None:
-                conn.recv(1)  # an HTTP server answers a request
-                conn.sendall(self.reply)
+                try:
+                    conn.recv(1)  # an HTTP server answers a request
+                    conn.sendall(self.reply)
+                except OSError:  # the client has gone, or close() came first
+                    pass
 
     def close(self):
+        self.stop.set()
+        self.thread.join(5)
+        self.sock.close()
         for c in self.conns:
             c.close()
-        self.sock.close()
 
 
 @pytest.mark.parametrize("reply", [None, b"HTTP/1.0 400 Bad request\r\n\r\n"], ids=["mute", "http"])
