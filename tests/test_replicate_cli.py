@@ -58,7 +58,8 @@ def computed(tmp_path_factory):
     [
         (["--profile", "huge"], "unknown profile 'huge'"),
         (["--figures", "7,13"], "unknown figure 13"),
-        (["--figures", ""], "unknown figure"),
+        (["--figures", ""], "--figures is empty"),
+        (["--figures", " , "], "--figures is empty"),
         (["--jobs", "0"], "must be a positive integer"),
         (["--jobs", "-3"], "must be a positive integer"),
         (["--jobs", "two"], "must be a positive integer"),
@@ -106,7 +107,7 @@ def test_only_draw_without_results_says_what_to_do(tmp_path):
 def test_the_list_shows_every_unit_with_its_state(computed):
     r = replicate(*SMALL, "--list", "--cache", str(computed))
     assert r.returncode == 0
-    lines = r.stdout.strip().splitlines()
+    lines = [ln for ln in r.stdout.strip().splitlines() if not ln.startswith("to compute:")]
     assert len(lines) == 20 and all(line.startswith("done") for line in lines)
 
 

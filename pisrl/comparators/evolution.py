@@ -71,7 +71,6 @@ Randomness (SPEC 7)
 
 from __future__ import annotations
 
-import json
 import math
 import time
 from collections.abc import Callable
@@ -593,6 +592,36 @@ class _RunState:
             wall_time_s=float(d["wall_time_s"]),
         )
 
+    def check(self, config: EvolutionConfig) -> None:
+        """Raise ``storage.CheckpointError`` unless a restored state adds up: every log has one
+        entry per episode, the counters are the sums of the log, the search distribution has
+        the controller's size, a positive finite step size and one generation per logged one."""
+        n = self.episodes
+        for k in self.LOG_KEYS:
+            if len(self.log[k]) != n:
+                raise storage.CheckpointError(
+                    f"the log {k!r} has {len(self.log[k])} entries, not {n}"
+                )
+        if self.steps_done != int(np.sum(self.log["steps"], dtype=np.int64)):
+            raise storage.CheckpointError("steps_done is not the sum of the episodes' steps")
+        if self.crashes != int(np.sum(self.log["crashed"])):
+            raise storage.CheckpointError("crashes is not the number of crashed episodes")
+        size = Layout(config.network, config.hidden).size
+        es = self.es
+        shapes = (
+            es.mean.shape,
+            es.C.shape,
+            es.p_sigma.shape,
+            es.p_c.shape,
+            self.best["theta"].shape,
+        )
+        if any(shape != (size,) for shape in shapes):
+            raise storage.CheckpointError(f"the search distribution is not of size {size}")
+        if not (math.isfinite(es.sigma) and es.sigma > 0 and np.all(np.isfinite(es.C))):
+            raise storage.CheckpointError("the step size or the variances are not finite")
+        if not 0 <= es.generation == len(self.per_generation["sigma"]):
+            raise storage.CheckpointError("the generation does not match the per-generation log")
+
     def add(self, theta, ret: float, steps: int, crashed: bool, candidate: int) -> None:
         """Log one flown episode; keep the best candidate (strictly higher return replaces)."""
         for k, v in zip(
@@ -673,11 +702,15 @@ class _Run:
         """What a saved file must match to belong to this run."""
         return _identity(config, seed)
 
-    def start(self, children, saved: dict | None) -> _RunState:
-        """The run state: fresh from the seed's children, or restored from a checkpoint."""
+    def start(self, children, saved: dict | None, paths: dict | None = None) -> _RunState:
+        """The run state: fresh from the seed's children, or restored from a checkpoint that
+        passed :func:`pisrl.experiments.storage.read_checkpoint`'s checks (``paths``: its
+        checked files) and is checked here (:meth:`_RunState.check`)."""
         if saved is None:
             return _RunState.fresh(self.config, children)
-        return _RunState.from_json(self.config, saved)
+        state = _RunState.from_json(self.config, saved)
+        state.check(self.config)
+        return state
 
     def begin_generation(self, thetas: np.ndarray, normals: np.ndarray) -> None:
         """Before a generation's candidates are flown (batched: all of them at once)."""
@@ -699,9 +732,10 @@ class _Run:
         state.add(theta, ret, n, hit, k)
         return float(ret), ret
 
-    def write_checkpoint(self, state, ckpt: dict) -> None:
-        """Write ``checkpoint.json`` (the shield also writes its visited states beside it)."""
-        storage.atomic_write_text(self.out_dir / CHECKPOINT, json.dumps(ckpt, sort_keys=True))
+    def write_checkpoint(self, state, ckpt: dict, files: dict | None = None) -> None:
+        """Write ``checkpoint.json`` (:func:`pisrl.experiments.storage.write_checkpoint`: with
+        its digest and those of ``files``; the shield writes its visited states beside it)."""
+        storage.write_checkpoint(self.out_dir, ckpt, files)
 
     def summary_extra(self, state, curve: dict, last: slice) -> dict:
         return {}
@@ -745,7 +779,9 @@ def run_loop(kind: type[_Run], config, seed, out_dir, progress) -> EvolutionResu
     identity = kind.identity_of(config, seed)
     result_path = out_dir / RESULT
     if result_path.exists():  # a finished run is only read back
-        saved = storage.read_json(result_path)
+        saved = storage.read_json(
+            result_path, ("format", "config", "seed"), f"{kind.method} result"
+        )
         _check_identity(saved, identity, result_path)
         return EvolutionResult.from_summary(out_dir, saved)
 
@@ -753,12 +789,15 @@ def run_loop(kind: type[_Run], config, seed, out_dir, progress) -> EvolutionResu
     learner = kind(config, seed, out_dir)
     lam, budget = config.lam, config.budget_steps
     children = np.random.SeedSequence(seed).spawn(learner.children)
-    ckpt_path = out_dir / CHECKPOINT
-    saved = None
-    if ckpt_path.exists():
-        saved = storage.read_json(ckpt_path)
-        _check_identity(saved, identity, ckpt_path)
-    state = learner.start(children, saved)
+    # A checkpoint is resumed only when it passes its checks; otherwise it is discarded with a
+    # warning and the run starts over (the same bytes as a run that never stopped).
+    state = storage.read_checkpoint(
+        out_dir,
+        lambda saved, paths: learner.start(children, saved, paths),
+        check_identity=lambda saved, path: _check_identity(saved, identity, path),
+    )
+    if state is None:
+        state = learner.start(children, None)
     elapsed0 = state.wall_time_s
     version = storage.code_version()
     every = config.checkpoint_every

@@ -435,6 +435,12 @@ class _ShieldState(ev._RunState):
         state.teacher_steps = int(d["teacher_steps"])
         return state
 
+    def check(self, config) -> None:
+        super().check(config)
+        took = sum(1 for t in self.log["takeover"] if t >= 0)
+        if self.takeovers != took or self.teacher_steps != sum(self.log["teacher_steps"]):
+            raise storage.CheckpointError("the takeover counters are not the sums of the log")
+
     def add_shielded(self, theta, flown: tuple, candidate: int, cases: int) -> None:
         """Log one shielded episode; keep the best candidate by fitness (strictly higher)."""
         ret, fit, steps, crashed, takeover, teacher_steps = flown
@@ -473,17 +479,22 @@ class _ShieldedRun(ev._Run):
 
     identity_of = staticmethod(_identity)
 
-    def start(self, children, saved: dict | None) -> _ShieldState:
+    def start(self, children, saved: dict | None, paths: dict | None = None) -> _ShieldState:
         if saved is None:
             state = _ShieldState.fresh(self.config, children[:4])
             self.shield = Shield(self.config)
             state.seed_steps = self.shield.seed(self.wind, np.random.default_rng(children[4]))
             return state
-        cases = None
-        if saved.get("cases_file"):
-            cases = cbm.CaseBase.load(self.out_dir / saved["cases_file"])
+        state = _ShieldState.from_json(self.config, saved)
+        state.check(self.config)
+        paths = paths or {}
+        if self.safety != ("cases" in paths):
+            raise storage.CheckpointError("its visited states do not match the shield's kind")
+        cases = cbm.CaseBase.load(paths["cases"]) if self.safety else None
+        if self.safety and state.episodes and len(cases) != state.log["cases"][-1]:
+            raise storage.CheckpointError("its visited states do not match its log")
         self.shield = Shield(self.config, cases)
-        return _ShieldState.from_json(self.config, saved)
+        return state
 
     def fly_candidate(self, state, k, theta, normals):
         flown = self.shield.fly(theta, self.layout, self.wind, normals)
@@ -492,15 +503,14 @@ class _ShieldedRun(ev._Run):
         state.add_shielded(theta, flown, k, len(self.shield.cases))
         return flown[0], flown[1]
 
-    def write_checkpoint(self, state, ckpt: dict) -> None:
-        if self.safety:
-            ckpt["cases_file"] = _cases_name(state.episodes)
-            storage.atomic_write_bytes(
-                self.out_dir / ckpt["cases_file"], self.shield.cases.to_npz_bytes()
-            )
-        super().write_checkpoint(state, ckpt)
+    def write_checkpoint(self, state, ckpt: dict, files: dict | None = None) -> None:
+        files = dict(files or {})
+        if self.safety:  # the visited states, named in the checkpoint with their SHA-256
+            files["cases"] = self.out_dir / _cases_name(state.episodes)
+            storage.atomic_write_bytes(files["cases"], self.shield.cases.to_npz_bytes())
+        super().write_checkpoint(state, ckpt, files)
         for old in self.out_dir.glob("checkpoint-cases-*.npz"):
-            if old.name != ckpt.get("cases_file"):
+            if "cases" not in files or old.name != files["cases"].name:
                 old.unlink(missing_ok=True)
 
     def summary_extra(self, state, curve: dict, last: slice) -> dict:

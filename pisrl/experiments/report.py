@@ -768,6 +768,18 @@ def markdown(rows: Sequence[Row], ctx: DrawContext, run: dict) -> str:
         "(`pisrl/experiments/report.py`); do not edit by hand. Every number below is recomputed "
         "from `replication-samples.npz`.",
         "",
+    ]
+    failed = run.get("failed_scripts") or {}
+    if failed:
+        lines.append(
+            f"> **Incomplete draw**: {len(failed)} draw script(s) failed, so their figures in "
+            "this folder are missing or from an earlier draw (the table itself is current):"
+        )
+        for script, stale in failed.items():
+            files = f"; earlier files: {', '.join(f'`{f}`' for f in stale)}" if stale else ""
+            lines.append(f"> * `{script}`{files}")
+        lines.append("")
+    lines += [
         f"* **Profile**: `{profile.get('name', ctx.profile)}` — {profile.get('description', '')}",
         f"* **Command**: `{run.get('command', 'python -m pisrl.experiments.replicate')}`; "
         "root seed "
