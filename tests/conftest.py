@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import io
 import json
 import os
 from pathlib import Path
@@ -53,3 +54,14 @@ def dask_scheduler():
         dashboard_address=None,
     ) as cluster:
         yield cluster.scheduler_address
+
+
+class _Terminal(io.StringIO):
+    def isatty(self):
+        return True
+
+
+@pytest.fixture
+def terminal() -> io.StringIO:
+    """A text stream that says it is a terminal (for the live progress line)."""
+    return _Terminal()

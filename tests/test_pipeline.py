@@ -310,16 +310,10 @@ def test_format_duration():
     assert pipeline.format_duration(float("nan")) == "?"
 
 
-def test_the_progress_line_shows_episode_return_crashes_and_eta():
-    import io
-
+def test_the_progress_line_shows_episode_return_crashes_and_eta(terminal):
     from pisrl.experiments.progress import ProgressDisplay
 
-    class Tty(io.StringIO):
-        def isatty(self):
-            return True
-
-    stream = Tty()
+    stream = terminal
     d = ProgressDisplay(stream, min_interval_s=0.0)
     d.begin(total=2, cost={"a": 100.0, "b": 100.0})
     d.message(("start", "a"))

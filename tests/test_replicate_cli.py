@@ -16,11 +16,17 @@ ROOT = Path(__file__).resolve().parent.parent
 SMALL = ["--profile", "smoke", "--figures", "mdps"]
 
 
-def replicate(*args, cwd=ROOT, timeout=120, **kw):
+def cli_command(*args) -> tuple[list[str], dict]:
+    """The command line as a user runs it, and its environment."""
     env = {**os.environ, "PYTHONHASHSEED": "0"}
     env.pop("PISRL_DEBUG", None)
+    return [sys.executable, "-m", "pisrl.experiments.replicate", *args], env
+
+
+def replicate(*args, cwd=ROOT, timeout=120, **kw):
+    argv, env = cli_command(*args)
     return subprocess.run(
-        [sys.executable, "-m", "pisrl.experiments.replicate", *args],
+        argv,
         cwd=cwd,
         capture_output=True,
         text=True,

@@ -10,13 +10,13 @@ import shutil
 import signal
 import socket
 import subprocess
-import sys
 import threading
 import time
 from pathlib import Path
 
 import numpy as np
 import pytest
+from test_replicate_cli import cli_command
 
 from pisrl.comparators import evolution as ev
 from pisrl.comparators import shield as sh
@@ -156,17 +156,12 @@ def _edit_unsigned(path: Path, edit) -> None:
     path.write_text(json.dumps(saved))
 
 
+#: Short episodes and evaluations for the checkpoint tests of both learners.
+SHORT = {"episode_steps": 100, "eval_episodes": 1, "final_episodes": 2}
 SHIELD = sh.ShieldConfig(
-    shield="safety",
-    handback_steps=0,
-    fitness="shielded",
-    budget_steps=2_000,
-    episode_steps=100,
-    eval_episodes=1,
-    final_episodes=2,
-    checkpoint_every=5,
-    seed_episodes=1,
-)
+    shield="safety", handback_steps=0, fitness="shielded", budget_steps=2_000, **SHORT,
+    checkpoint_every=5, seed_episodes=1,
+)  # fmt: skip
 
 
 def _set_steps(saved):
@@ -233,13 +228,7 @@ def test_a_sound_checkpoint_is_resumed(shield_runs, tmp_path):
 
 
 EVOLUTION = ev.EvolutionConfig(
-    start="teacher",
-    structure="baseline",
-    budget_steps=3_000,
-    episode_steps=100,
-    eval_episodes=1,
-    final_episodes=2,
-    checkpoint_every=12,
+    start="teacher", structure="baseline", budget_steps=3_000, checkpoint_every=12, **SHORT
 )
 
 
@@ -322,10 +311,9 @@ def test_a_listener_that_is_not_a_scheduler_fails_within_the_timeout(reply):
 
 
 def _replicate(*args, **kw):
-    env = {**os.environ, "PYTHONHASHSEED": "0"}
-    env.pop("PISRL_DEBUG", None)
+    argv, env = cli_command(*args)
     return subprocess.Popen(
-        [sys.executable, "-m", "pisrl.experiments.replicate", *args],
+        argv,
         cwd=ROOT,
         env=env,
         stdin=subprocess.DEVNULL,
@@ -577,14 +565,10 @@ def test_progress_in_a_log_is_a_line_per_unit_and_a_heartbeat():
     assert "\r" not in log.getvalue()
 
 
-def test_progress_in_a_terminal_is_one_live_line():
+def test_progress_in_a_terminal_is_one_live_line(terminal):
     from pisrl.experiments.progress import ProgressDisplay
 
-    class Tty(io.StringIO):
-        def isatty(self):
-            return True
-
-    tty = Tty()
+    tty = terminal
     d = ProgressDisplay(tty, min_interval_s=0.0)
     d.begin(total=2, cost={"a": 1.0, "b": 1.0})
     d.message(("progress", "a", 7, -5.0, 1, 0.5, 1.0))

@@ -873,25 +873,15 @@ class CaseBase:
         """The slots of the live cases, ordered by id."""
         return self._live_slots()
 
-    @property
-    def states(self) -> np.ndarray:
-        return self._data.states[self._live_slots()]
+    def _live(name: str, doc: str):  # a property factory, used in the class body only
+        return property(lambda self: getattr(self._data, name)[self._live_slots()], doc=doc)
 
-    @property
-    def actions(self) -> np.ndarray:
-        return self._data.actions[self._live_slots()]
-
-    @property
-    def values(self) -> np.ndarray:
-        return self._data.values[self._live_slots()]
-
-    @property
-    def last_used(self) -> np.ndarray:
-        return self._data.last_used[self._live_slots()]
-
-    @property
-    def ids(self) -> np.ndarray:
-        return self._data.ids[self._live_slots()]
+    states = _live("states", "The live cases' states (n, n_state), ordered by id.")
+    actions = _live("actions", "The live cases' actions (n, n_action), ordered by id.")
+    values = _live("values", "The live cases' values V (n,), ordered by id.")
+    last_used = _live("last_used", "The episode of each live case's last use (n,), by id.")
+    ids = _live("ids", "The live cases' ids (n,), increasing.")
+    del _live
 
     @property
     def track_uses(self) -> bool:
@@ -1090,14 +1080,7 @@ class CaseBase:
         def bad(why: str) -> ValueError:
             return ValueError(f"{path} is not a valid case base: {why}")
 
-        try:
-            # Opened here (not by np.load) so that a damaged zip never leaks the file handle.
-            with open(path, "rb") as f, np.load(f, allow_pickle=False) as npz:
-                z = {k: npz[k] for k in npz.files}
-        except FileNotFoundError:
-            raise
-        except Exception as err:  # zipfile.BadZipFile, ValueError, OSError, EOFError …
-            raise ValueError(f"{path} is not a readable case base (.npz): {err}") from err
+        z = storage.load_npz(path, what="case base")
         if "format" not in z or "version" not in z:
             raise bad(f"it has no format tag (arrays: {sorted(z)})")
         if z["format"].shape != () or str(z["format"]) != FORMAT:

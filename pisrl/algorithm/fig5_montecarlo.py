@@ -43,16 +43,7 @@ from pisrl import validation
 from pisrl.algorithm.casebase import CaseBase, check_helicopter_case_base, mark_used, settle_index
 from pisrl.algorithm.safety import NO_NOISE, safety_step
 from pisrl.sim import helicopter
-from pisrl.sim.helicopter import (
-    ACTION_SIZE,
-    EPISODE_STEPS,
-    OBS_SIZE,
-    STATE_SIZE,
-    control_step,
-    observe,
-    start_episode,
-    step_reward,
-)
+from pisrl.sim.helicopter import EPISODE_STEPS
 
 
 @numba.njit(cache=True)
@@ -69,10 +60,10 @@ def cb_policy_episode(
     Returns ``(steps, crashed, n_visited, teacher_steps)``.
     """
     settle_index(data)  # the index after the last additions (the same answers, found faster)
-    state = np.zeros(STATE_SIZE)
-    obs = np.zeros(OBS_SIZE)
-    start_episode(state, obs)
-    action = np.zeros(ACTION_SIZE)
+    state = np.zeros(helicopter.STATE_SIZE)
+    obs = np.zeros(helicopter.OBS_SIZE)
+    helicopter.start_episode(state, obs)
+    action = np.zeros(helicopter.ACTION_SIZE)
     n_visited = 0
     teacher_steps = 0
     n = gusts.shape[0]
@@ -88,9 +79,9 @@ def cb_policy_episode(
                 mark_used(data, slot, episode)  # D2
         else:
             teacher_steps += 1
-        crashed = control_step(state, k, action, gusts[k], wind, full_altitude)
-        rewards[k] = step_reward(state, k + 1, crashed)
-        observe(state, obs)
+        crashed = helicopter.control_step(state, k, action, gusts[k], wind, full_altitude)
+        rewards[k] = helicopter.step_reward(state, k + 1, crashed)
+        helicopter.observe(state, obs)
         if crashed:
             return k + 1, True, n_visited, teacher_steps
     return n, False, n_visited, teacher_steps

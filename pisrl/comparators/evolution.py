@@ -320,17 +320,23 @@ def controller_action(theta, W, n_lin, hidden, obs, x, z, act):
         act[a] = acc
 
 
+@numba.njit(cache=True, inline="always")
+def controller_start(hidden):
+    """The start of a controller's episode: the simulator's state and observation at the start
+    (:func:`pisrl.sim.helicopter.start_episode`) and the controller's work arrays (the scaled
+    observation, the action, the hidden layer)."""
+    state = np.zeros(STATE_SIZE)
+    obs = np.zeros(OBS_SIZE)
+    helicopter.start_episode(state, obs)
+    return state, obs, np.zeros(OBS_SIZE), np.zeros(ACTION_SIZE), np.zeros(max(hidden, 1))
+
+
 @numba.njit(cache=True)
 def _episode(theta, linear, hidden, wind, normals, steps, full_altitude):
     """One episode of the controller θ (Eq. above); returns (return, steps flown, crashed)."""
     n_lin = linear.shape[0]
     W = controller_weights(theta, linear)
-    state = np.zeros(STATE_SIZE)
-    obs = np.zeros(OBS_SIZE)
-    helicopter.start_episode(state, obs)
-    x = np.zeros(OBS_SIZE)
-    act = np.zeros(ACTION_SIZE)
-    z = np.zeros(max(hidden, 1))
+    state, obs, x, act, z = controller_start(hidden)
     total = 0.0
     for t in range(steps):
         controller_action(theta, W, n_lin, hidden, obs, x, z, act)

@@ -89,7 +89,6 @@ from pisrl.sim.helicopter import (
     MAX_RATE,
     MAX_VEL,
     OBS_SIZE,
-    STATE_SIZE,
 )
 from pisrl.sim.teacher import teacher_action
 
@@ -240,12 +239,7 @@ def shielded_episode(
     W = ev.controller_weights(theta, linear)
     if kind == 2:
         cbm.settle_index(cases)  # the index after the last additions (the same answers, faster)
-    state = np.zeros(STATE_SIZE)
-    obs = np.zeros(OBS_SIZE)
-    helicopter.start_episode(state, obs)
-    x = np.zeros(OBS_SIZE)
-    act = np.zeros(ACTION_SIZE)
-    z = np.zeros(max(hidden, 1))
+    state, obs, x, act, z = ev.controller_start(hidden)
     record = trace_obs.shape[0] > 0
     total = 0.0
     own = 0.0  # the candidate's own rewards before the first takeover
