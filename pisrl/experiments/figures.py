@@ -133,7 +133,8 @@ class Step1Results:
         units = [name for name, _, _ in self.runs] + ([BASELINE] if self.baseline else [])
         if self.context is not None:
             return self.context.manifest(config=self.config, seeds=seeds, units=units, extra=extra)
-        return storage.manifest(
+        return pipeline.output_manifest(
+            os.environ.get(pipeline.ENV_OUT) or "paper_figures",
             config=self.config,
             seeds=seeds,
             wall_time_s=float(self.timing.get("wall_time_s", 0.0)),

@@ -89,6 +89,8 @@ PROGRESS_INTERVAL_S = 0.2
 ENV_RESULTS = "PISRL_RESULTS"
 ENV_OUT = "PISRL_OUT"
 ENV_PROFILE = "PISRL_PROFILE"
+#: The output folder a draw's files are published into (``$PISRL_OUT`` may be a staging folder).
+ENV_PUBLISH = "PISRL_PUBLISH"
 
 
 def numba_cache_dir(environ: Mapping[str, str] | None = None) -> Path:
@@ -1050,13 +1052,36 @@ class DrawContext:
         }
         if extra:
             more.update(extra)
-        return storage.manifest(
+        return output_manifest(
+            self.out_dir,
             config=config,
             seeds=seeds,
             wall_time_s=wall,
             command=os.environ.get("PISRL_COMMAND") or "python -m pisrl.experiments.replicate",
             extra=more,
         )
+
+
+def output_manifest(out_dir: str | os.PathLike, **fields) -> dict:
+    """:func:`pisrl.experiments.storage.manifest` for a file drawn into ``out_dir``.
+
+    A draw changes the files of its own output folder (``paper_figures/`` is tracked), so
+    ``git_dirty`` says whether the tree has uncommitted changes *outside* the folder the draw
+    publishes into (``$PISRL_PUBLISH``, else ``out_dir``): the code and everything else the
+    figure depends on.
+    """
+    out = storage.manifest(**fields)
+    folder = Path(os.environ.get(ENV_PUBLISH) or out_dir).resolve()
+    top = storage._git("rev-parse", "--show-toplevel")
+    if out["git_commit"] is not None and top:
+        try:
+            rel = folder.relative_to(Path(top).resolve()).as_posix()
+        except ValueError:  # the folder is outside the repository
+            rel = None
+        pathspec = ["--", ".", f":(top,exclude){rel}"] if rel not in (None, ".") else []
+        status = storage._git("status", "--porcelain", "--untracked-files=no", *pathspec)
+        out["git_dirty"] = None if status is None else bool(status)
+    return out
 
 
 def load_index(path: str | os.PathLike) -> tuple[dict, Path]:

@@ -492,15 +492,23 @@ def draw_scripts(root: Path, figure_ids: Sequence[str]) -> dict[str, list[Path]]
 # Drawing
 # ---------------------------------------------------------------------------------------------
 def run_script(
-    script: Path, index: Path, out: Path, profile: str, log_dir: Path, root: Path
+    script: Path,
+    index: Path,
+    out: Path,
+    profile: str,
+    log_dir: Path,
+    root: Path,
+    publish: Path | None = None,
 ) -> str | None:
-    """Run one draw script from ``root`` (the repository); ``None`` on success, else a one-line
-    reason (full log in log_dir)."""
+    """Run one draw script from ``root`` (the repository) writing into ``out`` (a staging folder
+    whose files go to ``publish``); ``None`` on success, else a one-line reason (full log in
+    log_dir)."""
     env = dict(os.environ)
     env.update(
         {
             pipeline.ENV_RESULTS: str(index),
             pipeline.ENV_OUT: str(out),
+            pipeline.ENV_PUBLISH: str(publish or out),
             pipeline.ENV_PROFILE: profile,
             "PISRL_COMMAND": " ".join(["python -m pisrl.experiments.replicate", *sys.argv[1:]]),
             "MPLBACKEND": "Agg",
@@ -558,7 +566,9 @@ def _draw_staged(script: Path, index: Path, opts, log_dir: Path) -> tuple[str | 
     """
     staging = _fresh_staging(opts.out, script.stem)
     try:
-        err = run_script(script, index, staging, opts.profile.name, log_dir, opts.root)
+        err = run_script(
+            script, index, staging, opts.profile.name, log_dir, opts.root, publish=opts.out
+        )
         return err, ([] if err is not None else _publish(staging, opts.out))
     finally:
         shutil.rmtree(staging, ignore_errors=True)

@@ -102,7 +102,8 @@ def compute() -> dict:
     storage.atomic_write_npz(STEM.with_suffix(".npz"), arrays)
     storage.atomic_write_json(
         MANIFEST,
-        storage.manifest(
+        pipeline.output_manifest(
+            OUT,
             config=CONFIG,
             seeds={"root": SEED, "children": "SeedSequence(root).spawn(2) → (scale, sweep)"},
             wall_time_s=time.perf_counter() - t0,

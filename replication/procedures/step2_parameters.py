@@ -247,5 +247,7 @@ storage.atomic_write_json(args.out / f"{NAME}.json", evidence)
 figures.finish(
     args.out,
     NAME,
-    storage.manifest(config=CONFIG, seeds=[args.seed], wall_time_s=wall, extra={"chosen": chosen}),
+    pipeline.output_manifest(
+        args.out, config=CONFIG, seeds=[args.seed], wall_time_s=wall, extra={"chosen": chosen}
+    ),
 )
