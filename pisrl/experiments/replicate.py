@@ -515,8 +515,12 @@ def run_script(
             "PYTHONHASHSEED": "0",
         }
     )
+    try:  # relative to the repository: no machine's path in what the script records
+        script_arg = script.resolve().relative_to(Path(root).resolve()).as_posix()
+    except ValueError:
+        script_arg = str(script)
     proc = subprocess.run(
-        [sys.executable, str(script)],
+        [sys.executable, script_arg],
         cwd=root,
         env=env,
         capture_output=True,
