@@ -113,8 +113,9 @@ def test_only_draw_without_results_says_what_to_do(tmp_path):
 def test_the_list_shows_every_unit_with_its_state(computed):
     r = replicate(*SMALL, "--list", "--cache", str(computed))
     assert r.returncode == 0
-    lines = [ln for ln in r.stdout.strip().splitlines() if not ln.startswith("to compute:")]
+    lines = r.stdout.strip().splitlines()  # a line per unit; the estimate goes to stderr
     assert len(lines) == 20 and all(line.startswith("done") for line in lines)
+    assert "to compute: 0 unit(s)" in r.stderr
 
 
 def test_a_killed_run_continues_where_it_stopped_and_ends_with_the_same_bytes(computed, tmp_path):
