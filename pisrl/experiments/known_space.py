@@ -2,7 +2,7 @@
 
 Each state's 12 observations are taken in absolute value and divided by the crash limit of their
 kind: 5 m/s for the velocities, 20 m for the positions, the competition's 2·π·2 rad/s for the body
-rates and, for the quaternion's x, y, z, √(1 − q_w,min²) = sin 15° (a crash when |q_w| falls below
+rates and, for the quaternion's x, y, z, √(1 − q_w,min²) = sin 15° (a crash when abs(q_w) falls below
 cos 15°, so no component of the vector part can exceed it). A value of 1 is on the limit. The
 plain number beside the picture is the fraction of cases within half of every limit.
 """
@@ -26,7 +26,7 @@ CRASH_LIMITS = np.array(
 
 
 def normalised_states(states) -> np.ndarray:
-    """|s| / the crash limits, (n, 12), for a CaseBase or an (n, 12) array of states."""
+    """abs(s) / the crash limits, (n, 12), for a CaseBase or an (n, 12) array of states."""
     s = states.states if isinstance(states, CaseBase) else np.asarray(states, dtype=np.float64)
     if s.ndim != 2 or s.shape[1] != len(CRASH_LIMITS):
         raise ValueError(f"states must be (n, 12), got {s.shape}")
@@ -41,7 +41,7 @@ def fraction_within(states, level: float = 0.5) -> float:
 
 def draw_radar(snapshots: dict, path, title: str = "") -> None:
     """One radar chart per snapshot ({episode: states}): every case a thin polygon of its
-    normalised |values|, the crash limits (1) and half of them (0.5) drawn; the fraction within
+    normalised absolute values, the crash limits (1) and half of them (0.5) drawn; the fraction within
     half of every limit in each panel's title."""
     import matplotlib
 

@@ -808,6 +808,70 @@ def _window_mean(curve: dict, part: slice) -> float:
     return float(ret[~cr].mean()) if (~cr).any() else -math.inf
 
 
+#: The journal's words on each Fig. 24 start's crashes, as a range of the fraction of crashed
+#: episodes: "crashes in nearly every episode", "occasional crashes", "no crash".
+FIG24_START_CRASHES = {
+    "very_poor": ("crashes in nearly every episode", 0.8, 1.0),
+    "poor": ("occasional crashes", 1e-9, 0.5),
+    "near_optimal": ("no crash", 0.0, 0.0),
+}
+
+
+def fig24_starts(ctx: DrawContext) -> dict[str, dict[int, dict]]:
+    """The scores of Fig. 24's initial policies (the ``result.json`` of the
+    ``fig24/initial-<start>/seed-<r>`` units), by start and replicate."""
+    out: dict[str, dict[int, dict]] = {}
+    for u in ctx.of_kind("initial"):
+        parts = u.name.split("/")
+        if len(parts) == 3 and parts[1].startswith("initial-"):
+            start = parts[1].removeprefix("initial-")
+            seed = int(parts[2].removeprefix("seed-"))
+            out.setdefault(start, {})[seed] = storage.read_json(u.dir / "result.json")
+    return out
+
+
+def _fig24_start_rows(ctx: DrawContext) -> list[Row]:
+    """One row per Fig. 24 start: its fraction of crashed episodes against the journal's words,
+    its mean return beside the journal's score (which the competition's crash penalty, up to
+    1.05·10⁷ for one crash, cannot be compared with once a start crashes)."""
+    from pisrl.experiments import initial_policies
+
+    rows = []
+    for start, by_seed in fig24_starts(ctx).items():
+        words, lo, hi = FIG24_START_CRASHES[start]
+        journal_score = initial_policies.JOURNAL_SCORES[start]
+        r = Row(
+            f"jair.fig24.{start}.start",
+            "journal",
+            f"Fig. 24: the {start} initial policy, fraction of crashed episodes "
+            f"(journal's score {journal_score:,.2f} per episode)",
+            words,
+            n_of="seeds",
+            fmt="{:.2f}",
+        )
+        results = [by_seed[k] for k in sorted(by_seed)]
+        summarize_row(r, [res["crashes"] / res["episodes"] for res in results])
+        ok = lo <= r.summary.mean <= hi
+        r.verdict = "reproduced" if ok else "not"
+        uncrashed = [
+            res["mean_return_without_crashed"]
+            for res in results
+            if res["mean_return_without_crashed"] is not None
+        ]
+        mean_return = float(np.mean([res["mean_return"] for res in results]))
+        r.reason = (
+            f"mean return per episode {mean_return:,.0f}"
+            + (
+                f", without the crashed episodes {np.mean(uncrashed):,.0f}"
+                if uncrashed
+                else ", every episode crashed"
+            )
+            + f"; the journal's score {journal_score:,.0f}"
+        )
+        rows.append(r)
+    return rows
+
+
 def rows_journal_rest(ctx: DrawContext) -> list[Row]:
     """The journal's statements on the risk-sensitive comparator (D24), on Fig. 24's starts
     (D25) and on Fig. 23's known space; no rows when the plan has none of these units."""
@@ -912,6 +976,7 @@ def rows_journal_rest(ctx: DrawContext) -> list[Row]:
                 + ("" if near is None else f"; near-optimal start's last 100 {near:,.0f}")
             )
             rows.append(r)
+    rows += _fig24_start_rows(ctx)
     for u in ctx.of_kind("known_space"):
         from pisrl.experiments import known_space
 

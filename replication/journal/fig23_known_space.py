@@ -21,7 +21,7 @@ NO_UNITS = "no known-space unit in this plan (pisrl.experiments.replicate._journ
 
 def draw(ctx) -> dict:
     """``fig23_known_space.png``, ``.csv`` (one row per snapshot) and the manifest; only the
-    manifest, saying so, when the plan has no known-space unit (it is in no profile yet)."""
+    manifest, saying so, when the plan has no known-space unit."""
     if UNIT not in ctx.units:
         figures.finish(ctx.out_dir, NAME, figures.units_manifest(ctx, [], note=NO_UNITS))
         return {"rows": []}

@@ -5,9 +5,9 @@
 # base and states: from the near-optimal start performance does not degrade; from the poor one
 # PI-SRL reaches the near-optimal level with more crashes early; from the very poor one it
 # improves but stays in a local optimum. Our starts are D25 (`pisrl.experiments.initial_policies`);
-# the runs are the `fig24/<start>/seed-<r>` units, the starts' own scores the
-# `fig24/initial-<start>/seed-<r>` units. Every cumulative figure is given with and without the
-# crashed episodes (a crash costs about 10⁷).
+# the runs are the `fig24/<start>/seed-<r>` units, the starts' own scores (20 fresh episodes,
+# the `start_*` columns) the `fig24/initial-<start>/seed-<r>` units. Every cumulative figure is
+# given with and without the crashed episodes (a crash costs about 10⁷).
 
 # %%
 from __future__ import annotations
@@ -18,7 +18,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
-from pisrl.experiments import figures, initial_policies, pipeline, storage
+from pisrl.experiments import figures, initial_policies, pipeline, report, storage
 
 NAME = "fig24_initial_policies"
 
@@ -35,7 +35,8 @@ def _runs(ctx):
 
 def draw(ctx) -> dict:
     runs = _runs(ctx)
-    if not runs:  # in no profile yet: only the manifest, saying so
+    scores = report.fig24_starts(ctx)
+    if not runs:  # a plan without Fig. 24: only the manifest, saying so
         note = "no Fig. 24 runs in this plan (pisrl.experiments.replicate._journal_rest_units)"
         figures.finish(ctx.out_dir, NAME, figures.units_manifest(ctx, [], note=note))
         return {"rows": []}
@@ -46,11 +47,17 @@ def draw(ctx) -> dict:
             c = storage.load_npz(u.dir / "curve.npz", ("returns", "crashed"), "curve")
             ret, cr = c["returns"], c["crashed"]
             half = len(ret) // 2
+            own = scores.get(start, {}).get(r, {})
             rows.append(
                 {
                     "start": start,
                     "seed": r,
                     "journal_start_score": initial_policies.JOURNAL_SCORES[start],
+                    "start_episodes": own.get("episodes"),
+                    "start_crashes": own.get("crashes"),
+                    "start_mean_return": own.get("mean_return"),
+                    "start_mean_return_without_crashed": own.get("mean_return_without_crashed"),
+                    "start_teacher_fraction": own.get("teacher_fraction"),
                     "episodes": len(ret),
                     "crashes": int(cr.sum()),
                     "crashes_first_half": int(cr[:half].sum()),

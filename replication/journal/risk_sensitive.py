@@ -33,7 +33,7 @@ def draw(ctx) -> dict:
                 "return_end": s["return_end"],
             }
         )
-    if not rows:  # in no profile yet: only the manifest, saying so
+    if not rows:  # a plan without the comparator: only the manifest, saying so
         note = (
             "no risk-sensitive runs in this plan (pisrl.experiments.replicate._journal_rest_units)"
         )
