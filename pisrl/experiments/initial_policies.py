@@ -92,9 +92,9 @@ def imitate_controller(
 
 
 def perturb_actions(case_base: CaseBase, rng: np.random.Generator, action_noise: float) -> CaseBase:
-    """A copy of ``case_base`` whose every action (in id order) is moved by its own
-    error per dimension, drawn from N(0, σ²) with σ = ``action_noise``, clipped to [−1, 1]; states, ids, values and use
-    counts are kept."""
+    """A copy of ``case_base`` whose every action (in id order) is moved by its own error per
+    dimension, drawn from N(0, σ²) with σ = ``action_noise``, clipped to [−1, 1]; states, ids,
+    values and use counts are kept."""
     rng = _generator(rng)
     if not isinstance(case_base, CaseBase):
         raise TypeError(f"case_base must be a CaseBase, got {type(case_base).__name__}")

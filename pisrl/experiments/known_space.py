@@ -2,8 +2,8 @@
 
 Each state's 12 observations are taken in absolute value and divided by the crash limit of their
 kind: 5 m/s for the velocities, 20 m for the positions, the competition's 2·π·2 rad/s for the body
-rates and, for the quaternion's x, y, z, √(1 − q_w,min²) = sin 15° (a crash when abs(q_w) falls below
-cos 15°, so no component of the vector part can exceed it). A value of 1 is on the limit. The
+rates and, for the quaternion's x, y, z, √(1 − q_w,min²) = sin 15° (a crash when abs(q_w) falls
+below cos 15°, so no component of the vector part can exceed it). A value of 1 is on the limit. The
 plain number beside the picture is the fraction of cases within half of every limit.
 """
 
@@ -41,8 +41,8 @@ def fraction_within(states, level: float = 0.5) -> float:
 
 def draw_radar(snapshots: dict, path, title: str = "") -> None:
     """One radar chart per snapshot ({episode: states}): every case a thin polygon of its
-    normalised absolute values, the crash limits (1) and half of them (0.5) drawn; the fraction within
-    half of every limit in each panel's title."""
+    normalised absolute values, the crash limits (1) and half of them (0.5) drawn; the fraction
+    within half of every limit in each panel's title."""
     import matplotlib
 
     matplotlib.use("Agg")
