@@ -83,6 +83,10 @@ class Profile:
     step2_variants: tuple[str, ...] = ("literal", "variant", "literal-nosafety", "variant-nosafety")
     """named step-2 configurations (:func:`pisrl.experiments.step2.variant`): Fig. 10 draws the
     first two; the ``-nosafety`` ones are the safety ablation of the table"""
+    step2_episodes: int | None = None
+    """learning episodes of each of those step-2 runs (D23; the journal's 5 000, so that Figs. 10
+    and 11 are at the journal's length); None: the profile's ``budget_steps`` (D13, the
+    competition's 6 000 000 steps)"""
     step2_seeds: int | None = None
     """replicates of the step-2 learners (None: ``seeds``); one step-2 run costs 1–3 minutes"""
     ablation_seeds: int = 3
@@ -119,10 +123,11 @@ ALL_MDPS = tuple(f"{y}-{i}" for y in (2009, 2008) for i in range(10))
 #: The paper's scale.
 PAPER = Profile(
     name="paper",
-    description="the paper's scale: 100-episode evaluations, 6 000 000-step learning runs, "
+    description="the paper's scale: 100-episode evaluations, PI-SRL's step-2 runs at the "
+    "journal's 5 000 episodes, the comparator and the shield at 6 000 000 and at 30 000 000 "
+    "steps (the journal's length, drawn in Fig. 10), "
     "10 seeds per learner (the first 2 drawn in Fig. 10), 5 per ablation and 3 per other MDP; "
-    "the comparator and the shield also at 30 000 000 steps, and the comparator's conference "
-    "and 2009-winner configurations, 10 seeds each; "
+    "the comparator's conference and 2009-winner configurations, 10 seeds each; "
     "the journal's experiment at its size: 10 runs of 5 000 episodes per risk level",
     eval_episodes=100,
     baseline_mdps=ALL_MDPS,
@@ -133,6 +138,7 @@ PAPER = Profile(
     mdp_seeds=3,
     step1={"eval_episodes": 100},
     step2={"budget_steps": 6_000_000, "eval_episodes": 100},
+    step2_episodes=5_000,
     evolution={"budget_steps": 6_000_000, "eval_episodes": 100, "final_episodes": 100},
     long_budget_steps=30_000_000,
     evolution_configurations=("conference", "winner"),
@@ -168,6 +174,7 @@ PROFILES = {
         step2={"budget_steps": 36_000, "mc_episodes": 2, "eval_episodes": 2, "checkpoint_every": 2},
         evolution={"budget_steps": 36_000, "eval_episodes": 2, "final_episodes": 2},
         long_budget_steps=72_000,
+        step2_episodes=3,
         jair_runs=2,
         jair_episodes=3,
         default_out="figures-smoke",  # relative to the cache folder
@@ -469,6 +476,11 @@ def plan_units(profile: Profile, root_seed: int) -> list[Unit]:
         from pisrl.experiments import step2
 
         base = step2.ImprovementConfig(**p.step2)
+        if p.step2_episodes is not None:  # D23: the journal's length, counted in episodes
+            base = base.replace(
+                budget_steps=step2.ImprovementConfig().budget_steps,
+                budget_episodes=p.step2_episodes,
+            )
         step2_seeds = p.seeds if p.step2_seeds is None else p.step2_seeds
         for r in range(step2_seeds):  # replicates outer: the first seeds of every variant first
             for v in p.step2_variants:
@@ -482,7 +494,7 @@ def plan_units(profile: Profile, root_seed: int) -> list[Unit]:
                         step2.variant(v, base).to_dict(),
                         root_seed,
                         inputs=(f"step1/seed-{r}",) if has_step1 else (),
-                        cost=base.budget_steps + eval_cost,
+                        cost=base.max_steps + eval_cost,
                         # every variant of replicate r flies the same gusts (common random numbers)
                         seed_name=f"step2/seed-{r}",
                     )

@@ -253,6 +253,19 @@ def _groups(ctx: DrawContext, kind: str) -> dict[str, list]:
     return out
 
 
+def fig10_evolution_groups(ctx: DrawContext) -> dict[str, list]:
+    """The comparator's runs that Fig. 10 sets beside PI-SRL, by start: those at the journal's
+    length (``evolution/<start>/long/seed-<r>``, 30 000 000 steps, as long as PI-SRL's 5 000
+    episodes) when the plan has them, else those at the profile's budget
+    (``evolution/<start>/seed-<r>``)."""
+    long: dict[str, list] = {}
+    for u in ctx.of_kind("evolution"):
+        parts = u.name.split("/")
+        if len(parts) == 4 and parts[2] == "long" and parts[3].startswith("seed-"):
+            long.setdefault(parts[1], []).append(u)
+    return long or _groups(ctx, "evolution")
+
+
 def _no_results(rows: Sequence[Row], why: str) -> list[Row]:
     for r in rows:
         r.verdict, r.reason = "no results", why
@@ -428,7 +441,7 @@ def rows_fig10(ctx: DrawContext) -> list[Row]:
         ("step2", "PI-SRL", PAPER_PISRL_CRASHES, STEP2_MISSING),
         ("evolution", "evolutionary", PAPER_EVOLUTION_CRASHES, EVOLUTION_MISSING),
     ):
-        groups = _groups(ctx, kind)
+        groups = _groups(ctx, kind) if kind == "step2" else fig10_evolution_groups(ctx)
         per_method[kind] = {}
         if not groups:
             rows += _no_results(
@@ -449,7 +462,8 @@ def rows_fig10(ctx: DrawContext) -> list[Row]:
                 f"{tag}.crashes",
                 "10",
                 f"{name}: crashed episodes during learning"
-                + (" (Fig. 5 and Fig. 6 episodes)" if kind == "step2" else ""),
+                + (" (Fig. 5 and Fig. 6 episodes)" if kind == "step2" else "")
+                + f", {_budget_text(units[0].config)}",
                 f"{paper:g} (mean of 2 runs)",
                 paper,
                 n_of="seeds",
@@ -491,6 +505,13 @@ def rows_fig10(ctx: DrawContext) -> list[Row]:
             p_final, p_time = per_method["step2"][pv]
             rows += _fig10_compare(pv, ev, p_final, p_time, e_final, e_time)
     return rows
+
+
+def _budget_text(config) -> str:
+    """A learning run's budget in words: its learning episodes (D23) or its simulator steps."""
+    if config.get("budget_episodes") is not None:
+        return f"{config['budget_episodes']:,} learning episodes".replace(",", " ")
+    return f"{config.get('budget_steps', 6_000_000):,} steps".replace(",", " ")
 
 
 def _fig10_compare(pv, ev, p_final, p_time, e_final, e_time) -> list[Row]:

@@ -79,7 +79,9 @@ others = []  # (budget, label, group, runs)
 for key, units in groups("step2", 1).items():
     if key.startswith("search/"):
         continue
-    budget = int(units[0].config.get("budget_steps", 6_000_000))
+    c = units[0].config
+    # D23: 5 000 learning episodes are the journal's length, drawn with the 30 000 000 steps
+    budget = 30_000_000 if c.get("budget_episodes") else int(c.get("budget_steps", 6_000_000))
     others.append((budget, f"PI-SRL {key.split('/')[1]}", "pisrl", [step2_point(u) for u in units]))
     used += [u.name for u in units]
 for key, units in groups("jair_step2", 1).items():  # the journal's risk levels, when planned
@@ -89,7 +91,8 @@ for key, units in groups("jair_step2", 1).items():  # the journal's risk levels,
         others.append((30_000_000, f"journal risk level σ = {sigma}", "journal", runs))
         used += [u.name for u in units]
 for kind in ("evolution", "shield"):
-    for key, units in groups(kind, 1).items():
+    at_length = {k: v for k, v in groups(kind, 2).items() if k.endswith("/long")}
+    for key, units in {**groups(kind, 1), **at_length}.items():
         if units[0].config.get("mdp", "2009-1") != "2009-1":
             continue
         budget = int(units[0].config.get("budget_steps", 6_000_000))

@@ -16,9 +16,13 @@
 # crashes for PI-SRL against **161** for the evolutionary method, the evolutionary crashes early
 # in learning and PI-SRL's later.
 #
+# Both methods learn for the journal's length: PI-SRL for 5 000 learning episodes (D23), the
+# comparator for 30 000 000 steps, as many as 5 000 full episodes (the paper profile; a profile
+# without the journal's length draws the runs at its own budget, the competition's 6 000 000 steps).
+#
 # Our evolutionary comparator is `pisrl.comparators.evolution` (a separable CMA-ES over small
-# feed-forward controllers, each candidate flown for one real episode of 2009 MDP 1, 6 000 000
-# steps). Its operators are ours (the winner's are not in the paper), from two starts:
+# feed-forward controllers, each candidate flown for one real episode of 2009 MDP 1). Its
+# operators are ours (the winner's are not in the paper), from two starts:
 #
 # * **from random weights** (no prior knowledge: what the paper says the winner did);
 # * **from the teacher's weights** on the teacher's own linear structure.
@@ -52,7 +56,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
-from pisrl.experiments import figures, pipeline, storage
+from pisrl.experiments import figures, pipeline, report, storage
 
 NAME = "fig10_learning"
 
@@ -81,16 +85,20 @@ def label(method: str) -> str:
 def runs_from_index(ctx) -> dict[str, dict[int, pipeline.UnitResult]]:
     """The complete Fig. 10 units of a draw context: method → replicate → unit.
 
-    ``evolution/<start>/seed-<r>`` is method ``evolution-<start>``; ``step2/<variant>/seed-<r>``
-    is ``pisrl-<variant>``.
+    ``step2/<variant>/seed-<r>`` is method ``pisrl-<variant>``; the comparator's runs from
+    ``start`` (:func:`pisrl.experiments.report.fig10_evolution_groups`: at the journal's length,
+    ``evolution/<start>/long/seed-<r>``, when the plan has them) are ``evolution-<start>``.
     """
     runs: dict[str, dict[int, pipeline.UnitResult]] = {}
-    for kind, prefix in (("evolution", "evolution-"), ("step2", "pisrl-")):
-        for u in ctx.of_kind(kind):
-            parts = u.name.split("/")
-            if len(parts) != 3 or not parts[2].startswith("seed-"):
-                continue
-            runs.setdefault(prefix + parts[1], {})[int(parts[2].removeprefix("seed-"))] = u
+    for u in ctx.of_kind("step2"):
+        parts = u.name.split("/")
+        if len(parts) != 3 or not parts[2].startswith("seed-"):
+            continue
+        runs.setdefault("pisrl-" + parts[1], {})[int(parts[2].removeprefix("seed-"))] = u
+    for start, units in report.fig10_evolution_groups(ctx).items():
+        for u in units:
+            seed = int(u.name.rsplit("/", 1)[1].removeprefix("seed-"))
+            runs.setdefault("evolution-" + start, {})[seed] = u
     return dict(sorted(runs.items(), key=lambda kv: (not kv[0].startswith("pisrl"), kv[0])))
 
 
@@ -132,7 +140,13 @@ def run_rows(runs) -> list[dict]:
             c, s = r["curve"], r["summary"]
             crashed = np.asarray(c["crashed"], dtype=bool)
             cum = np.cumsum(c["steps"])
-            budget = s.get("config", {}).get("budget_steps", int(cum[-1]))
+            config = s.get("config", {})
+            # a budget of episodes (D23): the run's own steps are its budget
+            budget = (
+                int(cum[-1])
+                if config.get("budget_episodes") is not None
+                else config.get("budget_steps", int(cum[-1]))
+            )
             last = int(np.flatnonzero(crashed)[-1]) if crashed.any() else None
             final = np.asarray(c["returns"][-100:])
             evaluation = s.get("best", {}).get("evaluation", {})
