@@ -29,7 +29,7 @@ nox.options.sessions = ["lint", "tests"]
 ROOT = Path(__file__).parent
 # None: build each venv from the interpreter that runs nox (any Python >= 3.11).
 PYTHON = None
-LINT_PATHS = ["pisrl", "tests", "replication", "noxfile.py"]
+LINT_PATHS = ["pisrl", "tests", "replication", "studies", "noxfile.py"]
 RUFF = "ruff==0.17.7"
 CFFCONVERT = "cffconvert==2.0.0"
 # pytest exits with 5 when it collects no test; a marker selection may be empty.

@@ -121,18 +121,24 @@ def test_the_network_is_the_teachers_unless_asked_and_full_from_random_in_the_co
 
 
 def test_without_a_population_lambda_is_cma_es_default_for_the_number_of_parameters():
-    assert EvolutionConfig(structure="baseline").n_params == 9 + 4
-    assert EvolutionConfig(structure="baseline", population=None).lam == 11  # 4 + ⌊3 ln 13⌋
-    assert EvolutionConfig(structure="full").n_params == 48 + 4
-    assert EvolutionConfig(structure="full", population=None).lam == 15  # 4 + ⌊3 ln 52⌋
+    p = EvolutionConfig(integral=None)  # D26's proportional controller
+    assert EvolutionConfig(structure="baseline", integral=None).n_params == 9 + 4
+    assert EvolutionConfig(structure="baseline", integral=None).lam == 11  # 4 + ⌊3 ln 13⌋
+    assert EvolutionConfig(structure="baseline").n_params == 9 + 4 + 4  # D28: four gains
+    assert EvolutionConfig(structure="baseline").lam == 12  # 4 + ⌊3 ln 17⌋
+    assert EvolutionConfig(structure="full", integral=None).n_params == 48 + 4
+    assert EvolutionConfig(structure="full", integral=None).lam == 15  # 4 + ⌊3 ln 52⌋
     assert EvolutionConfig(start="teacher").lam == 6  # the default's population from the teacher
-    assert EvolutionConfig(start="random").lam == 11
+    assert EvolutionConfig(start="random").lam == 12
+    assert p.lam == 11
     assert ev.configuration("conference", "teacher").lam == 11
     assert ev.configuration("conference", "random").lam == 15
     assert EvolutionConfig(start="teacher").is_mirrored
     assert not EvolutionConfig(start="random").is_mirrored
     assert not ev.configuration("conference", "teacher").is_mirrored
-    assert EvolutionConfig(structure="full", hidden=2).n_params == 52 + 2 * (12 + 1 + 4)
+    assert EvolutionConfig(structure="full", hidden=2, integral=None).n_params == 52 + 2 * (
+        12 + 1 + 4
+    )
 
 
 # ---------------------------------------------------------------------------------------------
@@ -221,7 +227,7 @@ def test_the_best_candidate_is_never_lost(which, request):
         gusts.standard_normal((config.episode_steps, 6))
     normals = gusts.standard_normal((config.episode_steps, 6))
     theta = ev.load_best(result.out_dir)["theta"]
-    layout = ev.Layout(config.network, config.hidden)
+    layout = ev.Layout(config.network, config.hidden, config.integral)
     assert ev.fly_one(theta, layout, WIND, normals)[0] == best["return"]
 
 
@@ -342,7 +348,7 @@ def test_with_common_gusts_every_candidate_of_a_generation_flies_the_same_gusts(
     normals = gusts.standard_normal((COMMON.episode_steps, 6))  # generation 0's one draw
     es = ev.make_search(COMMON, ev.initial_mean(COMMON, np.random.default_rng(0)))
     _, thetas = es.ask(np.random.default_rng(np.random.SeedSequence(5).spawn(4)[1]))
-    layout = ev.Layout(COMMON.network, COMMON.hidden)
+    layout = ev.Layout(COMMON.network, COMMON.hidden, COMMON.integral)
     flown = [ev.fly_one(t, layout, WIND, normals)[0] for t in thetas]
     np.testing.assert_array_equal(curve["returns"][:lam], flown)
     # the second generation flies the generator's next draw, not the first one again
@@ -404,3 +410,53 @@ def test_mirrored_sampling_pairs_each_step_with_its_negative():
     z, x = es.ask(np.random.default_rng(1))
     np.testing.assert_array_equal(z[3:6], -z[:3])  # the odd one out is drawn on its own
     np.testing.assert_allclose(x[:3] + x[3:6], 0.0)
+
+
+def test_integral_action_adds_the_clipped_running_sum_of_each_actions_own_error():
+    """D28: per step, I ← clip(I + o_j·Δt / bound_j, ±clip) for the integrated observation j of
+    each action, and the action gains K∘I (K = θ's last four values)."""
+    rng = np.random.default_rng(3)
+    theta = np.concatenate([rng.standard_normal(13), [0.5, -2.0, 1.5, 3.0]])
+    integ = np.zeros(4)
+    expect = np.zeros(4)
+    for _ in range(40):
+        obs = 10.0 * rng.standard_normal(12)
+        act = np.zeros(4)
+        ev.controller_integral(theta, 0.3, obs, integ, act)
+        for a, j in enumerate(ev.INTEGRATED_OBS):
+            expect[a] = min(max(expect[a] + obs[j] * 0.1 / ev.OBS_BOUNDS[j], -0.3), 0.3)
+        np.testing.assert_allclose(integ, expect, rtol=0, atol=1e-15)
+        np.testing.assert_allclose(act, theta[-4:] * expect, rtol=0, atol=1e-15)
+    assert np.abs(integ).max() == 0.3  # the clip was reached
+    before = integ.copy()
+    act = np.zeros(4)
+    ev.controller_integral(theta, 0.0, 10.0 * np.ones(12), integ, act)  # clip 0: no integral
+    assert np.array_equal(integ, before) and not act.any()
+
+
+def test_the_teacher_start_with_integral_action_flies_exactly_like_the_teacher():
+    """K = 0 at the teacher's start: the same episode, to the bit, as the proportional teacher."""
+    normals = np.random.default_rng(4).standard_normal((600, 6))
+    wind = helicopter.as_wind("2009-1")
+    with_k = ev.Layout("baseline", 0, 1.0)
+    without = ev.Layout("baseline", 0, None)
+    assert with_k.size == without.size + 4
+    a = ev.fly_one(with_k.teacher(None, 0.0), with_k, wind, normals)
+    b = ev.fly_one(without.teacher(None, 0.0), without, wind, normals)
+    assert a == b
+    k = with_k.teacher(None, 0.0)
+    k[-4:] = [0.0, 0.0, 0.0, 0.05]  # a collective gain on the altitude error changes the flight
+    assert ev.fly_one(k, with_k, wind, normals) != b
+
+
+def test_the_proportional_configurations_keep_their_controller():
+    """D26's default, the conference design and the winner's fly no integral action."""
+    for name in ("proportional", "conference", "winner"):
+        for start in ev.STARTS:
+            c = ev.configuration(name, start)
+            assert c.integral is None
+            assert c.n_params == len(ev.Layout.entries(c.network)) + 4
+    assert ev.configuration("proportional", "teacher").initial_sigma == 0.02
+    assert EvolutionConfig(start="teacher").initial_sigma == 0.05
+    with pytest.raises(ValueError, match="integral"):
+        EvolutionConfig(integral=0.0)

@@ -33,25 +33,25 @@ CONFIGS = {
 #: sha256 (first 16 hex digits) of every file of a finished run with seed 5
 PINNED = {
     "evolution-random": {
-        "best.npz": "bfd11471028f071b",
-        "curve.npz": "65656c521324e327",
-        "result.json": "1ca3c1346afb3618",
+        "best.npz": "2e0bc4d750df4c10",
+        "curve.npz": "d638a7dcf3516dd1",
+        "result.json": "9afc03d3da04aa49",
     },
     "evolution-teacher-batched": {
-        "best.npz": "ce29cfbfe24e0919",
-        "curve.npz": "a743677af8c5a366",
-        "result.json": "e63248732eeb747b",
+        "best.npz": "29e9c21864118cc4",
+        "curve.npz": "e4f1c22ddef5f225",
+        "result.json": "21d76bd2251dee5f",
     },
     "shield-envelope-handback": {
-        "best.npz": "5dd61bc555fdcf8f",
-        "curve.npz": "77eb291b4e12a1cd",
-        "result.json": "ff734b7a4c101717",
+        "best.npz": "7a8ffcdd309b4ad2",
+        "curve.npz": "53f3e378ea63e241",
+        "result.json": "2788c8d777fdabfd",
     },
     "shield-safety": {
-        "best.npz": "065a2e3a73f136af",
-        "cases.npz": "5438480456c8cd73",  # the case-base format tag "pisrl.casebase"
-        "curve.npz": "4eaf86473a183e83",
-        "result.json": "d79efd7562584e2c",
+        "best.npz": "feae656ed34a01bf",
+        "cases.npz": "12e8b7807f39be2a",  # the case-base format tag "pisrl.casebase"
+        "curve.npz": "ab5d9d6e77655c55",
+        "result.json": "7bafdfeec9735f27",
     },
 }
 

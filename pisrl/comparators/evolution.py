@@ -30,21 +30,25 @@ with Hansen's default constants, c_1 and c_μ multiplied by (n + 2)/3 for the di
 
 Named configurations (:data:`CONFIGURATIONS`, ``docs/decisions.md`` D26–D27)
 ------------------------------------------------------------------------------
-* ``"default"`` — the strongest found by the ablations of D26: sep-CMA-ES, common gusts within a
-  generation, the final mean m as the run's controller, the teacher's network structure; from the
-  teacher mirrored pairs and λ = 6, from random weights CMA-ES's λ without mirroring.
+* ``"default"`` — the strongest found by the ablations of D26 and D28: sep-CMA-ES, common gusts
+  within a generation, the final mean m as the run's controller, the teacher's network structure
+  with integral action on its position and heading errors (D28); from the teacher mirrored pairs,
+  λ = 6 and σ₀ = 0.05, from random weights CMA-ES's λ without mirroring.
+* ``"proportional"`` — D26's default, without integral action (σ₀ = 0.02 from the teacher).
 * ``"conference"`` — the first replication's design (fresh gusts for every candidate, no
   mirroring, CMA-ES's default λ, the luckiest single episode's candidate as the best controller).
 * ``"winner"`` — the 2009 winner's design as far as it is published (D27).
 
-The controller (Eq. ``a = W·x + b + V·tanh(U·x + c)``, ``x = o / OBS_BOUNDS``)
-------------------------------------------------------------------------------
+The controller (Eq. ``a = W·x + b + V·tanh(U·x + c) + K∘I``, ``x = o / OBS_BOUNDS``)
+------------------------------------------------------------------------------------
 The 12 observations are divided by their bounds (±5, ±20, ±12.566, ±1), so every input lies in
 [−1, 1] and a single initial σ means the same for every weight. ``structure="full"`` evolves all
 48 weights of W; ``structure="baseline"`` only the 9 the teacher uses (:mod:`pisrl.sim.teacher`).
 ``hidden`` > 0 adds a tanh layer in parallel to the linear map (a one-hidden-layer network with a
-linear skip path). The teacher is exactly representable: W = TEACHER_W·diag(OBS_BOUNDS),
-b = TEACHER_B, V = 0.
+linear skip path). ``integral`` (D28, on by default) adds K∘I: I the running sum of each action's
+own position or heading error (:data:`INTEGRATED_OBS`, normalised, times the 0.1 s step),
+clipped to ±``integral`` against wind-up, and four gains K at the end of θ. The teacher is exactly
+representable: W = TEACHER_W·diag(OBS_BOUNDS), b = TEACHER_B, V = 0, K = 0.
 
 Choices, each a deviation from the 2009 winner (whose operators are not public to us)
 -------------------------------------------------------------------------------------
@@ -199,6 +203,12 @@ class EvolutionConfig:
     """the controller reported as the run's best and evaluated alone at the end: "episode" (the
     candidate with the highest single-episode fitness so far) or "mean" (the search mean m at the
     end of the run)"""
+    integral: float | None = 1.0
+    """integral action (D28): each action also gets k·I, I the running sum of its own position or
+    heading error (normalised, times the 0.1 s step: lateral position → aileron, longitudinal →
+    elevator, heading qz → rudder, altitude → collective), clipped to ±``integral`` (anti-windup),
+    with four gains k that evolve (0 at the teacher's start); None: the proportional controller
+    of D26"""
 
     def __post_init__(self):
         if self.mdp not in mdps.mdp_names():
@@ -237,6 +247,8 @@ class EvolutionConfig:
             raise ValueError(f"champion must be one of {CHAMPIONS}, got {self.champion!r}")
         if self.mirrored is not None and not isinstance(self.mirrored, bool):
             raise ValueError(f"mirrored must be None, True or False, got {self.mirrored!r}")
+        if self.integral is not None:
+            _check_float("integral", self.integral, 0.0, 100.0)
         for name in ("batched", "full_altitude"):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"{name} must be True or False, got {getattr(self, name)!r}")
@@ -251,8 +263,7 @@ class EvolutionConfig:
     @property
     def n_params(self) -> int:
         """n, the length of θ."""
-        n_lin = len(Layout.entries(self.network))
-        return n_lin + ACTION_SIZE + self.hidden * (OBS_SIZE + 1 + ACTION_SIZE)
+        return Layout(self.network, self.hidden, self.integral).size
 
     @property
     def lam(self) -> int:
@@ -272,9 +283,13 @@ class EvolutionConfig:
 
     @property
     def initial_sigma(self) -> float:
+        """σ₀ (``sigma0``, None resolved: from the teacher 0.05 with integral action and 0.02
+        without, D28 and D26; from random weights ``init_scale``)."""
         if self.sigma0 is not None:
             return self.sigma0
-        return 0.02 if self.start == "teacher" else self.init_scale
+        if self.start == "teacher":
+            return 0.02 if self.integral is None else 0.05
+        return self.init_scale
 
     def to_dict(self) -> dict:
         """The parameters as JSON types (the run's identity in its saved files)."""
@@ -312,7 +327,9 @@ def _check_float(name, value, lo, hi):
 #: overrides of the defaults (a dict by start where the two starts differ).
 CONFIGURATIONS = {
     "default": {},
+    "proportional": {"integral": None},
     "conference": {
+        "integral": None,
         "gusts": "fresh",
         "champion": "episode",
         "steps": "uniform",
@@ -321,6 +338,7 @@ CONFIGURATIONS = {
         "structure": {"random": "full", "teacher": "baseline"},
     },
     "winner": {
+        "integral": None,
         "search": "tiny-ga",
         "population": 10,
         "sigma0": 0.005,
@@ -361,16 +379,24 @@ class Layout:
         """The flat indices of W that a structure evolves."""
         return {"full": range(48), "baseline": BASELINE_ENTRIES, "rates": RATE_ENTRIES}[structure]
 
-    def __init__(self, structure: str, hidden: int):
+    def __init__(self, structure: str, hidden: int, integral: float | None = None):
         entries = self.entries(structure)
         #: flat indices into the row-major 4 × 12 W of θ's first ``n_lin`` values
         self.linear = np.array(entries, dtype=np.int64)
         self.hidden = int(hidden)
         self.n_lin = len(self.linear)
-        self.size = self.n_lin + ACTION_SIZE + self.hidden * (OBS_SIZE + 1 + ACTION_SIZE)
+        #: the integrator's clip (D28), 0.0 for none; its 4 gains are θ's last values
+        self.clip = 0.0 if integral is None else float(integral)
+        self.size = (
+            self.n_lin
+            + ACTION_SIZE
+            + self.hidden * (OBS_SIZE + 1 + ACTION_SIZE)
+            + (ACTION_SIZE if self.clip > 0 else 0)
+        )
 
     def split(self, theta: np.ndarray) -> dict[str, np.ndarray]:
-        """The controller's arrays W (4, 12), b (4,), U (h, 12), c (h,), V (4, h) from θ (n,)."""
+        """The controller's arrays W (4, 12), b (4,), U (h, 12), c (h,), V (4, h) and the
+        integral gains K (4,) (empty without integral action) from θ (n,)."""
         theta = np.asarray(theta, dtype=np.float64)
         if theta.shape != (self.size,):
             raise ValueError(f"theta must have shape ({self.size},), got {theta.shape}")
@@ -385,7 +411,9 @@ class Layout:
         c = theta[i : i + h]
         i += h
         V = theta[i : i + ACTION_SIZE * h].reshape(ACTION_SIZE, h)
-        return {"W": W.reshape(ACTION_SIZE, OBS_SIZE), "b": b, "U": U, "c": c, "V": V}
+        i += ACTION_SIZE * h
+        K = theta[i:]
+        return {"W": W.reshape(ACTION_SIZE, OBS_SIZE), "b": b, "U": U, "c": c, "V": V, "K": K}
 
     def teacher(self, rng: np.random.Generator, init_scale: float) -> np.ndarray:
         """θ of the teacher in normalised inputs, with V = 0 (U from ``rng`` when h > 0)."""
@@ -402,7 +430,7 @@ class Layout:
 
 def initial_mean(config: EvolutionConfig, rng: np.random.Generator) -> np.ndarray:
     """m₀: N(0, init_scale²) weights (random start) or the teacher (teacher start)."""
-    layout = Layout(config.network, config.hidden)
+    layout = Layout(config.network, config.hidden, config.integral)
     if config.start == "teacher":
         return layout.teacher(rng, config.init_scale)
     return config.init_scale * rng.standard_normal(layout.size)
@@ -443,6 +471,26 @@ def controller_action(theta, W, n_lin, hidden, obs, x, z, act):
         act[a] = acc
 
 
+#: The observation each action integrates (D28): lateral position y → aileron, longitudinal x →
+#: elevator, heading qz → rudder, altitude z → collective (the teacher's own position terms).
+INTEGRATED_OBS = np.array([4, 3, 11, 5], dtype=np.int64)
+#: The control step (s) that scales the integrator's increments.
+INTEGRAL_DT = 0.1
+
+
+@numba.njit(cache=True, inline="always")
+def controller_integral(theta, clip, obs, integ, act):
+    """D28: ``integ`` += the normalised errors · Δt, clipped to ±clip; ``act`` += K∘integ with
+    K = θ's last four values. Nothing when ``clip`` is 0 (the proportional controller)."""
+    if clip > 0.0:
+        k0 = theta.shape[0] - ACTION_SIZE
+        for a in range(ACTION_SIZE):
+            j = INTEGRATED_OBS[a]
+            v = integ[a] + obs[j] * (INTEGRAL_DT / OBS_BOUNDS[j])
+            integ[a] = min(max(v, -clip), clip)
+            act[a] += theta[k0 + a] * integ[a]
+
+
 @numba.njit(cache=True, inline="always")
 def controller_start(hidden):
     """The start of a controller's episode: the simulator's state and observation at the start
@@ -455,14 +503,16 @@ def controller_start(hidden):
 
 
 @numba.njit(cache=True)
-def _episode(theta, linear, hidden, wind, normals, steps, full_altitude):
+def _episode(theta, linear, hidden, clip, wind, normals, steps, full_altitude):
     """One episode of the controller θ (Eq. above); returns (return, steps flown, crashed)."""
     n_lin = linear.shape[0]
     W = controller_weights(theta, linear)
     state, obs, x, act, z = controller_start(hidden)
+    integ = np.zeros(ACTION_SIZE)
     total = 0.0
     for t in range(steps):
         controller_action(theta, W, n_lin, hidden, obs, x, z, act)
+        controller_integral(theta, clip, obs, integ, act)
         crashed = helicopter.control_step(state, t, act, normals[t], wind, full_altitude)
         helicopter.observe(state, obs)
         total += helicopter.step_reward(state, t + 1, crashed)
@@ -472,10 +522,12 @@ def _episode(theta, linear, hidden, wind, normals, steps, full_altitude):
 
 
 @numba.njit(cache=True, parallel=True)
-def _episodes(thetas, linear, hidden, wind, normals, steps, full_altitude, returns, lengths, hit):
+def _episodes(
+    thetas, linear, hidden, clip, wind, normals, steps, full_altitude, returns, lengths, hit
+):
     """:func:`_episode` for every row of ``thetas`` (E, n) with ``normals[e]``, in parallel."""
     for e in numba.prange(thetas.shape[0]):
-        r, n, c = _episode(thetas[e], linear, hidden, wind, normals[e], steps, full_altitude)
+        r, n, c = _episode(thetas[e], linear, hidden, clip, wind, normals[e], steps, full_altitude)
         returns[e] = r
         lengths[e] = n
         hit[e] = c
@@ -510,7 +562,9 @@ def fly(
     full_altitude = validation.boolean(full_altitude, "full_altitude")
     n = len(thetas)
     out = helicopter.BatchResult(np.zeros(n), np.zeros(n, np.int64), np.zeros(n, np.bool_))
-    _episodes(thetas, layout.linear, layout.hidden, wind, normals, steps, full_altitude, *out)
+    _episodes(
+        thetas, layout.linear, layout.hidden, layout.clip, wind, normals, steps, full_altitude, *out
+    )
     return out
 
 
@@ -525,7 +579,7 @@ def fly_one(theta, layout: Layout, wind, normals, *, full_altitude: bool = False
     wind = _check_wind(wind)
     full_altitude = validation.boolean(full_altitude, "full_altitude")
     r, n, c = _episode(
-        theta, layout.linear, layout.hidden, wind, normals, len(normals), full_altitude
+        theta, layout.linear, layout.hidden, layout.clip, wind, normals, len(normals), full_altitude
     )
     return float(r), int(n), bool(c)
 
@@ -886,7 +940,7 @@ class _RunState:
             raise storage.CheckpointError("steps_done is not the sum of the episodes' steps")
         if self.crashes != int(np.sum(self.log["crashed"])):
             raise storage.CheckpointError("crashes is not the number of crashed episodes")
-        size = Layout(config.network, config.hidden).size
+        size = Layout(config.network, config.hidden, config.integral).size
         es = self.es
         c_shape = es.C.shape[:1] if es.C.shape == (size, size) else es.C.shape
         shapes = (
@@ -974,7 +1028,7 @@ class _Run:
 
     def __init__(self, config: EvolutionConfig, seed: int, out_dir: Path):
         self.config, self.seed, self.out_dir = config, seed, out_dir
-        self.layout = Layout(config.network, config.hidden)
+        self.layout = Layout(config.network, config.hidden, config.integral)
         self.wind = helicopter.as_wind(config.mdp)
 
     # -- hooks --------------------------------------------------------------------------------

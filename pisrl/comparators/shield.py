@@ -217,6 +217,7 @@ def shielded_episode(
     theta,
     linear,
     hidden,
+    clip,
     wind,
     normals,
     steps,
@@ -242,6 +243,7 @@ def shielded_episode(
     if kind == 2:
         cbm.settle_index(cases)  # the index after the last additions (the same answers, faster)
     state, obs, x, act, z = ev.controller_start(hidden)
+    integ = np.zeros(ACTION_SIZE)  # D28: the candidate's integrator, fed while it flies
     record = trace_obs.shape[0] > 0
     total = 0.0
     own = 0.0  # the candidate's own rewards before the first takeover
@@ -268,6 +270,7 @@ def shielded_episode(
             teacher_steps += 1
         else:
             ev.controller_action(theta, W, n_lin, hidden, obs, x, z, act)
+            ev.controller_integral(theta, clip, obs, integ, act)
         if record:
             for j in range(OBS_SIZE):
                 trace_obs[t, j] = obs[j]
@@ -345,6 +348,7 @@ class Shield:
             theta,
             layout.linear,
             layout.hidden,
+            layout.clip,
             wind,
             normals,
             len(normals),

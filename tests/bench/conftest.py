@@ -15,7 +15,7 @@ def candidate_generation():
     config's) and their gust normals, all from seed 0."""
 
     def make(config: ev.EvolutionConfig):
-        layout = ev.Layout(config.network, config.hidden)
+        layout = ev.Layout(config.network, config.hidden, config.integral)
         rng = np.random.default_rng(0)
         es = ev.SepCMA(ev.initial_mean(config, rng), config.initial_sigma, config.lam)
         _, thetas = es.ask(rng)

@@ -1,0 +1,120 @@
+# %% [markdown]
+# # The comparator's ablation of integral action (D28)
+#
+# The evidence behind the comparator's default controller (`docs/decisions.md`, D28): the
+# evolutionary learner and the envelope-shielded learner on 2009 MDP 1, with and without integral
+# action on the position and heading errors, each the final controller alone on 100 fresh
+# episodes (the run's own greedy evaluation). The seeds are this study's own (`study/seed-<k>`
+# of a `SeedSequence` keyed by the study's name), disjoint from the seeds of every reported run.
+#
+# It is not part of `nox -s figures` (about 7.5·10⁸ simulator steps, half an hour on two cores);
+# run it by hand:
+#
+#     python studies/comparator_study.py [--jobs 2] [--out DIR]
+#
+# It writes `comparator_study.csv` (one row per run) and prints the table of D28 (mean, median
+# and crashes per run of each configuration). A finished run is not recomputed: each run's folder
+# under `DIR/runs/` is resumable like every learner's.
+
+# %%
+from __future__ import annotations
+
+import argparse
+import concurrent.futures as cf
+import hashlib
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from pisrl.comparators import evolution as ev
+from pisrl.comparators import shield as sh
+from pisrl.experiments import figures, storage
+
+#: (label, learner, start, overrides, budget in steps, seeds)
+STUDY = (
+    ("proportional (D26's default), from the teacher", "evolution", "teacher",
+     {"integral": None}, 6_000_000, 10),
+    ("integral action (default), from the teacher", "evolution", "teacher", {}, 6_000_000, 10),
+    ("integral action, σ₀ = 0.02, from the teacher", "evolution", "teacher",
+     {"sigma0": 0.02}, 6_000_000, 10),
+    ("integral action without the clip, from the teacher", "evolution", "teacher",
+     {"integral": 100.0}, 6_000_000, 10),
+    ("proportional (D26's default), from random weights", "evolution", "random",
+     {"integral": None}, 6_000_000, 10),
+    ("integral action (default), from random weights", "evolution", "random", {}, 6_000_000, 10),
+    ("shielded, proportional (D26)", "shield", "teacher", {"integral": None}, 6_000_000, 10),
+    ("shielded, integral action (default)", "shield", "teacher", {}, 6_000_000, 10),
+    ("shielded, wider envelope (envelope-wide), integral action", "shield", "teacher",
+     {"velocity": 0.5, "position": 0.5, "rate": 0.5, "attitude": 0.9}, 6_000_000, 10),
+    ("integral action (default), from the teacher", "evolution", "teacher", {}, 30_000_000, 3),
+    ("integral action (default), from random weights", "evolution", "random", {}, 30_000_000, 3),
+    ("shielded, integral action (default)", "shield", "teacher", {}, 30_000_000, 3),
+)  # fmt: skip
+
+
+def study_seed(k: int) -> int:
+    """The seed of ``study/seed-<k>``: 63 bits of SHA-256 of the study's name."""
+    digest = hashlib.sha256(f"pisrl:comparator-study:seed-{k}".encode()).digest()
+    return int.from_bytes(digest[:8], "little") >> 1
+
+
+def config_of(learner: str, start: str, overrides: dict, budget: int):
+    base = sh.VARIANTS["envelope"] if learner == "shield" else ev.EvolutionConfig()
+    d = {**base.to_dict(), "start": start, "budget_steps": budget, **overrides}
+    return (sh.ShieldConfig if learner == "shield" else ev.EvolutionConfig).from_dict(d)
+
+
+def one_run(job) -> dict:
+    label, learner, start, overrides, budget, k, folder = job
+    done = Path(folder) / "result.json"
+    if not done.is_file():  # a finished run is read, not flown again
+        config = config_of(learner, start, overrides, budget)
+        (sh if learner == "shield" else ev).run(config, study_seed(k), Path(folder))
+    s = storage.read_json(done)
+    return {
+        "configuration": label,
+        "learner": learner,
+        "start": start,
+        "budget_steps": budget,
+        "seed": k,
+        "crashes": int(s["crashes"]),
+        "return": float(s["best"]["evaluation"]["mean"]),
+        "teacher_return": float(s["teacher_evaluation"]["mean"]),
+    }
+
+
+def _num(x: float) -> str:
+    """A number as the docs write it: thin groups of three digits, a true minus sign."""
+    return f"{x:,.0f}".replace(",", " ").replace("-", "−")
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0] if __doc__ else None)
+    ap.add_argument("--jobs", type=int, default=2)
+    ap.add_argument("--out", type=Path, default=Path("comparator-study"))
+    opts = ap.parse_args(argv)
+    jobs = []
+    for label, learner, start, over, budget, seeds in STUDY:
+        tag = hashlib.sha256(repr((learner, start, sorted(over.items()), budget)).encode())
+        for k in range(seeds):
+            folder = opts.out / "runs" / f"{tag.hexdigest()[:12]}-seed-{k}"
+            jobs.append((label, learner, start, over, budget, k, str(folder)))
+    with cf.ProcessPoolExecutor(max(1, opts.jobs)) as pool:
+        rows = list(pool.map(one_run, jobs))
+    storage.atomic_write_text(opts.out / "comparator_study.csv", figures.rows_csv(rows))
+    print("| configuration | budget | runs | mean | median | crashes/run |")
+    print("|---|---|---|---|---|---|")
+    for label, _, _, _, budget, _ in STUDY:
+        mine = [r for r in rows if r["configuration"] == label and r["budget_steps"] == budget]
+        ret = np.array([r["return"] for r in mine])
+        crashes = np.mean([r["crashes"] for r in mine])
+        print(
+            f"| {label} | {_num(budget)} | {len(mine)} | {_num(ret.mean())} | "
+            f"{_num(np.median(ret))} | {crashes:.1f} |"
+        )
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
