@@ -69,8 +69,9 @@ Choices, each a deviation from the 2009 winner (whose operators are not public t
    coarsely and a run can stay in the crashing region for tens of thousands of episodes (D26).
 4. **Initialisation.** Random start: m₀ ~ N(0, 0.1²) per normalised weight and σ₀ = 0.1, the
    scale of the teacher's smaller normalised weights (0.1–0.8), so that the first controllers are
-   random but rarely saturate the actions. Teacher start: m₀ = the teacher, σ₀ = 0.02, a few per
-   cent of its weights, a small neighbourhood of a controller that never crashes.
+   random but rarely saturate the actions. Teacher start: m₀ = the teacher (integral gains 0),
+   σ₀ = 0.05 with integral action (D28) and 0.02 without (D26), a few per cent of its weights, a
+   small neighbourhood of a controller that never crashes.
 5. **Fitness and budget.** Every candidate flies exactly one episode and its return is its
    fitness; the candidates of a generation share that generation's gusts (a gust that costs one
    candidate 300 costs its rivals about as much, so the ranking compares controllers); every
@@ -156,8 +157,9 @@ class EvolutionConfig:
     default 4 + ⌊3 ln n⌋ for n parameters (from random weights most early candidates crash, and
     six of them rank too coarsely to leave that region)"""
     sigma0: float | None = None
-    """initial step size σ in normalised-weight units; None: 0.02 from the teacher (a small
-    neighbourhood of a controller that never crashes), init_scale from a random start"""
+    """initial step size σ in normalised-weight units; None: from the teacher 0.05 with integral
+    action (D28: its gains grow from 0) and 0.02 without (a small neighbourhood of a controller
+    that never crashes, D26), init_scale from a random start"""
     init_scale: float = 0.1
     """standard deviation of the random start's initial weights (and of U at any start)"""
     budget_steps: int = 6_000_000
