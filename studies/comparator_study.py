@@ -47,6 +47,8 @@ STUDY = (
     ("shielded, integral action (default)", "shield", "teacher", {}, 6_000_000, 10),
     ("shielded, wider envelope (envelope-wide), integral action", "shield", "teacher",
      {"velocity": 0.5, "position": 0.5, "rate": 0.5, "attitude": 0.9}, 6_000_000, 10),
+    ("shielded, wider velocity and position limits only, integral action", "shield", "teacher",
+     {"velocity": 0.5, "position": 0.5}, 6_000_000, 10),
     ("integral action (default), from the teacher", "evolution", "teacher", {}, 30_000_000, 3),
     ("integral action (default), from random weights", "evolution", "random", {}, 30_000_000, 3),
     ("shielded, integral action (default)", "shield", "teacher", {}, 30_000_000, 3),
