@@ -255,21 +255,24 @@ SECONDS_PER_STEP = {
     "baseline": 0.4e-6,
     "step1": 2.0e-6,
     "step2": 12e-6,
-    "evolution": 3e-6,
-    "shield": 4e-6,
+    # the comparators with integral action (D28), timed beside the journal's runs on a loaded
+    # 2-core machine: 1.9 µs a step (evolution, projected from 3 000 000 steps), 1.8 µs (a whole
+    # envelope-shielded run of 30 000 000 steps)
+    "evolution": 2e-6,
+    "shield": 2e-6,
     "jair_step1": 2.0e-6,
-    # 200 learning episodes of the journal's configuration from a θ = 0.3 step-1 case base
-    # (11 937 cases), timed beside baseline episodes: 9.7x a baseline step at σ = 9e-3 (the base
-    # grows to 15 194 cases), 12.3x at σ = 9e-2 (24 063 cases, crashes shorten the episodes), so
-    # ≈ 6–7e-6 s on a quiet core; the bases keep growing towards η over 5 000 episodes
-    "jair_step2": 8e-6,
-    "jair_evolution": 3e-6,
+    # the journal's PI-SRL runs (θ = 0.3, LFU down to η = 49 735, Θ 5 %, 5 000 episodes), their
+    # timing.json at the committed code: 320–410 s for σ ≤ 9·10⁻⁴ (no crash, 3·10⁷ steps), 470–650 s
+    # at 9·10⁻³ (a growing case base), 270 s at 9·10⁻² (crashes shorten the episodes) per unit of
+    # 3.2·10⁷ planned steps, on a machine shared with other work: ≈ 1.1·10⁻⁵ s per planned step
+    "jair_step2": 11e-6,
+    "jair_evolution": 2e-6,
     # the journal's remaining study: its units cost 6000 steps per episode; the risk-sensitive
     # comparator crashes within ~115 steps, so its seconds per (full-episode) step are those of
     # its per-episode index upkeep: 236 s for 5 000 episodes on a loaded core, ≈ 8e-6
     "risk_sensitive": 8e-6,
-    "fig24": 8e-6,
-    "known_space": 8e-6,
+    "fig24": 11e-6,
+    "known_space": 11e-6,
     "initial": 1e-6,
 }
 #: A kind with no finished unit in the cache takes the measured rate of its kin (the journal's
