@@ -28,7 +28,7 @@ with Hansen's default constants, c_1 and c_μ multiplied by (n + 2)/3 for the di
 ``search="cma"`` is the same with a full covariance matrix (:class:`FullCMA`), ``"tiny-ga"`` the
 2009 winner's design (:class:`TinyGA`).
 
-Named configurations (:data:`CONFIGURATIONS`, ``docs/decisions.md`` D26–D27)
+Named configurations (:data:`CONFIGURATIONS`, ``docs/decisions.md`` D26–D28)
 ------------------------------------------------------------------------------
 * ``"default"`` — the strongest found by the ablations of D26 and D28: sep-CMA-ES, common gusts
   within a generation, the final mean m as the run's controller, the teacher's network structure
