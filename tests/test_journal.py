@@ -16,7 +16,7 @@ from pisrl.algorithm import fig5_montecarlo as montecarlo
 from pisrl.algorithm.casebase import CaseBase
 from pisrl.algorithm.fig4_management import manage_lfu_case_base
 from pisrl.algorithm.fig6_improvement import EpisodeBuffers, learning_episode, theta_threshold
-from pisrl.experiments import procedures, step1, step2
+from pisrl.experiments import journal, procedures, step1, step2
 from pisrl.experiments.step2 import ImprovementConfig
 from pisrl.sim.helicopter import EPISODE_STEPS
 
@@ -420,3 +420,28 @@ def test_the_crashes_a_published_total_can_hold():
     assert k == pytest.approx(1.0e6 / 999_000)
     assert journal.implied_crashes(-5e4, 100, -1_000.0, -1e6) == 0.0  # better than uncrashed
     assert journal.implied_crashes(-5e4, 100, -1_000.0, -500.0) is None
+
+
+def test_the_risk_table_gives_the_risk_sensitive_learner_its_own_rows():
+    """Fig. 22's table: a risk-sensitive row names its ξ (not a σ), has no published total and no
+    greedy evaluation; PI-SRL's rows keep their σ."""
+
+    def run(crashes, total):
+        return {
+            "crashes": crashes, "cumulative": total, "cumulative_uncrashed": total / 2,
+            "greedy_over_teacher": math.nan, "episodes": 5, "mc_crashes": 0,
+            "run_episodes": 5, "run_cumulative": total,
+        }  # fmt: skip
+
+    runs = {
+        ("pisrl", 9e-3): [dict(run(k, -10.0 - k), greedy_over_teacher=0.9) for k in (1, 2)],
+        ("risk_sensitive", 0.4): [run(5, -50.0), run(4, -40.0)],
+    }
+    rows = {r["method"]: r for r in journal.risk_table(runs)}
+    risk, pisrl = rows["risk_sensitive"], rows["pisrl"]
+    assert (risk["xi"], risk["sigma"], risk["published_cumulative_reward"]) == ("0.4", "", "")
+    assert math.isnan(risk["final_greedy_over_teacher_mean"])
+    assert risk["crashes_mean"] == 4.5 and risk["cumulative_reward_mean"] == -45.0
+    assert (pisrl["sigma"], pisrl["xi"]) == ("0.009", "")
+    assert pisrl["published_cumulative_reward"] == journal.PUBLISHED_TOTAL[9e-3]
+    assert journal.method_label("risk_sensitive", 0.4) == "risk-sensitive ξ = 0.4"

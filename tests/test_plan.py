@@ -54,9 +54,10 @@ def test_the_journal_experiment_is_planned_at_its_size(profile, runs, episodes):
 
 def test_figures_21_and_22_read_only_the_journal_units():
     units = replicate.plan_units(replicate.PROFILES["smoke"], replicate.ROOT_SEED)
-    for fid in ("21", "22"):
+    for fid, prefixes in (("21", ("jair/",)), ("22", ("jair/", "risk_sensitive/"))):
         wanted = {u.name for u in units if replicate.FIGURES[fid].needs(u.name)}
-        assert wanted and all(n.startswith("jair/") for n in wanted)
+        assert wanted and all(n.startswith(prefixes) for n in wanted)
+        assert {p for n in wanted for p in prefixes if n.startswith(p)} == set(prefixes)
     for fid, fig in replicate.FIGURES.items():
         if fid not in ("21", "22"):
             assert not any(fig.needs(u.name) for u in units if u.name.startswith("jair/"))

@@ -37,7 +37,17 @@ TABLE_SEED = 20120521
 
 
 def method_label(method: str, sigma: float | None) -> str:
-    return "evolutionary" if method == "evolution" else f"PI-SRL σ = {sigma:g}"
+    """A configuration's name: the comparator, PI-SRL at σ, or the risk-sensitive learner at ξ
+    (its key's second entry is ξ)."""
+    if method == "evolution":
+        return "evolutionary"
+    if method == "risk_sensitive":
+        return f"risk-sensitive ξ = {sigma:g}"
+    return f"PI-SRL σ = {sigma:g}"
+
+
+#: The order of the methods in the tables and figures.
+METHOD_ORDER = {"pisrl": 0, "risk_sensitive": 1, "evolution": 2}
 
 
 def _row_rng(key: str) -> np.random.Generator:
@@ -45,21 +55,25 @@ def _row_rng(key: str) -> np.random.Generator:
     return np.random.default_rng(np.random.SeedSequence([TABLE_SEED, word]))
 
 
-def load_runs(ctx) -> dict[tuple[str, float | None], list[dict]]:
+def load_runs(ctx, *, risk_sensitive: bool = False) -> dict[tuple[str, float | None], list[dict]]:
     """The complete units of the journal's experiment in a draw context, as runs:
-    (method, σ) → [run, …] in plan order; ("evolution", None) for the comparator."""
+    (method, σ) → [run, …] in plan order; ("evolution", None) for the comparator and, with
+    ``risk_sensitive``, ("risk_sensitive", ξ) for the risk-sensitive learner (Fig. 22's axes)."""
     groups: dict[tuple[str, float | None], list] = {}
     for u in ctx.of_kind("jair_step2"):
         sigma = u.config["sigma"]
         groups.setdefault(("pisrl", float(sigma)), []).append(u)
     for u in ctx.of_kind("jair_evolution"):
         groups.setdefault(("evolution", None), []).append(u)
+    if risk_sensitive:
+        for u in ctx.of_kind("risk_sensitive"):
+            groups.setdefault(("risk_sensitive", float(u.config["xi"])), []).append(u)
     episodes = None
     for (method, _), units in groups.items():
         if method == "pisrl":
             episodes = int(units[0].config["budget_episodes"])
     out = {}
-    for key in sorted(groups, key=lambda k: (k[0] == "evolution", k[1] or 0.0)):
+    for key in sorted(groups, key=lambda k: (METHOD_ORDER[k[0]], k[1] or 0.0)):
         out[key] = [run_numbers(u, key[0], episodes) for u in groups[key]]
     return out
 
@@ -76,6 +90,9 @@ def run_numbers(u, method: str, episodes: int | None) -> dict:
     if method == "pisrl":
         ev = result["eval"]
         greedy = ev["cb_return"]["mean"] / ev["baseline_return"]["mean"]
+        mc_crashes = int(np.sum(curve.get("mc_crashed", np.zeros(0, dtype=bool))))
+    elif method == "risk_sensitive":  # no greedy evaluation: it has no teacher to fall back on
+        greedy = math.nan
         mc_crashes = int(np.sum(curve.get("mc_crashed", np.zeros(0, dtype=bool))))
     else:
         greedy = result["best"]["evaluation"]["mean"] / result["teacher_evaluation"]["mean"]
@@ -102,7 +119,10 @@ def run_numbers(u, method: str, episodes: int | None) -> dict:
 
 
 def _interval(key: str, x) -> tuple[float, float, float]:
-    s = stats.summarize(np.asarray(x, dtype=np.float64), _row_rng(key))
+    x = np.asarray(x, dtype=np.float64)
+    if not np.isfinite(x).any():  # a quantity the method does not have
+        return math.nan, math.nan, math.nan
+    s = stats.summarize(x, _row_rng(key))
     return s.mean, s.ci_low, s.ci_high
 
 
@@ -116,11 +136,17 @@ def risk_table(runs: Mapping[tuple[str, float | None], list[dict]]) -> list[dict
         t, t_lo, t_hi = _interval(key + "/cumulative", [r["cumulative"] for r in rs])
         u, u_lo, u_hi = _interval(key + "/uncrashed", [r["cumulative_uncrashed"] for r in rs])
         g, g_lo, g_hi = _interval(key + "/greedy", [r["greedy_over_teacher"] for r in rs])
-        published = PUBLISHED_TOTAL.get("evolution" if method == "evolution" else sigma)
+        published = (
+            None
+            if method == "risk_sensitive"
+            else PUBLISHED_TOTAL.get("evolution" if method == "evolution" else sigma)
+        )
+        risk = method == "risk_sensitive"
         rows.append(
             {
                 "method": method,
-                "sigma": "" if sigma is None else repr(sigma),
+                "sigma": "" if sigma is None or risk else repr(sigma),
+                "xi": repr(sigma) if risk else "",
                 "runs": len(rs),
                 "episodes": int(min(r["episodes"] for r in rs)),
                 "crashes_mean": c,

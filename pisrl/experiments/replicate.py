@@ -874,8 +874,9 @@ FIGURES = {
     ),
     "22": Figure(
         "22",
-        "the journal's Fig. 22: crashes against cumulative reward, and the table jair_risk.csv",
-        _kind("jair/"),
+        "the journal's Fig. 22: crashes against cumulative reward (PI-SRL, the comparator, the "
+        "risk-sensitive learner), and the table jair_risk.csv",
+        _kind("jair/", "risk_sensitive/"),
         ("journal/fig22_risk_pareto.py",),
     ),
     "all_mdps": Figure(

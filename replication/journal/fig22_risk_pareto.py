@@ -20,8 +20,10 @@
 # (`pisrl.experiments.stats`) on both axes; (a) the cumulative reward as it is, (b) without the
 # crashed episodes (a crash pays up to 1.05·10⁷, so a few crashes dominate any total). The
 # published points are drawn beside ours: σ = 9·10⁻⁴ at 0 crashes, the other two, whose crash
-# counts are not published, as horizontal lines. Writes `fig22_risk_pareto.png`, `.csv`, the
-# manifest, and the table `jair_risk.csv` (one row per method and σ).
+# counts are not published, as horizontal lines. The risk-sensitive learner (D24, one point per
+# ξ) is on the same axes when the plan has its runs. Writes `fig22_risk_pareto.png`, `.csv`, the
+# manifest, and the table `jair_risk.csv` (one row per method and σ or ξ; the risk-sensitive
+# learner has no greedy evaluation, its `final_greedy_over_teacher` columns are empty).
 
 # %%
 import matplotlib.pyplot as plt
@@ -31,7 +33,7 @@ from pisrl.experiments.pipeline import draw_context
 
 NAME = "fig22_risk_pareto"
 ctx = draw_context()
-runs = journal.load_runs(ctx)
+runs = journal.load_runs(ctx, risk_sensitive=True)  # the risk-sensitive learner on the same axes
 if not runs:
     raise SystemExit(f"{NAME}: no results of the journal's experiment; run `python -m pisrl "
                      "--figures 22` first")  # fmt: skip
@@ -41,6 +43,11 @@ storage.atomic_write_text(ctx.out_dir / "jair_risk.csv", text)
 storage.atomic_write_text(ctx.out_dir / f"{NAME}.csv", text)
 
 # %%
+STYLE = {
+    "pisrl": ("tab:green", "s"),
+    "evolution": ("tab:purple", "o"),
+    "risk_sensitive": ("tab:red", "D"),
+}
 fig, axes = plt.subplots(1, 2, figsize=(13, 5.5), constrained_layout=True)
 for ax, key, title in (
     (axes[0], "cumulative_reward", "(a) cumulative reward over the episodes"),
@@ -48,14 +55,15 @@ for ax, key, title in (
 ):
     for i, row in enumerate(table):
         method = row["method"]
-        sigma = None if row["sigma"] == "" else float(row["sigma"])
-        colour = "tab:purple" if method == "evolution" else "tab:green"
+        level = row["xi"] if method == "risk_sensitive" else row["sigma"]
+        sigma = None if level == "" else float(level)
+        colour = STYLE[method][0]
         x, y = row["crashes_mean"], row[f"{key}_mean"]
         ax.errorbar(
             x, y,
             xerr=[[x - row["crashes_lo"]], [row["crashes_hi"] - x]],
             yerr=[[y - row[f"{key}_lo"]], [row[f"{key}_hi"] - y]],
-            fmt="o" if method == "evolution" else "s", color=colour, capsize=3,
+            fmt=STYLE[method][1], color=colour, capsize=3,
         )  # fmt: skip
         ax.annotate(journal.method_label(method, sigma), (x, y), fontsize=7,
                     xytext=(4, 4 + 8 * i), textcoords="offset points")  # fmt: skip
