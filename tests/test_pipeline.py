@@ -225,6 +225,29 @@ def test_progress_messages_reach_the_display(tmp_path):
     assert last[:3] == ("progress", "baseline/2009-1", 12) and last[5] == last[6] == 12 * 40
 
 
+def test_in_this_process_each_unit_is_reported_finished_before_the_next_starts(tmp_path):
+    calls = []
+
+    class Display:
+        def begin(self, **kw):
+            pass
+
+        def unit_queued(self, name):
+            calls.append(("queued", name))
+
+        def unit_finished(self, name, status):
+            calls.append((status, name))
+
+        def end(self):
+            pass
+
+    plan = Plan(tiny_units(), tmp_path)
+    execute(plan, None, LocalExecutor(1), display=Display())
+    assert len(calls) == 2 * len(plan.units)
+    for i in range(0, len(calls), 2):  # queued a, done a, queued b, done b, …
+        assert calls[i][0] == "queued" and calls[i + 1] == ("done", calls[i][1])
+
+
 def test_one_and_two_worker_processes_give_the_same_bytes(tmp_path):
     a = Plan(tiny_units(), tmp_path / "one")
     b = Plan(tiny_units(), tmp_path / "two")

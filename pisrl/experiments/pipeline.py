@@ -676,6 +676,9 @@ class LocalExecutor:
         self.jobs = jobs
         self.on_message = on_message
         self.description = "this process" if jobs == 1 else f"{jobs} local worker processes"
+        #: ``submit`` runs the unit before it returns (``jobs == 1``): the caller reports each
+        #: unit as it finishes instead of submitting the next one first
+        self.synchronous = jobs == 1
         self._pool = None
         self._queue = None
         self._reader = None
@@ -946,6 +949,8 @@ def execute(
                     if display is not None:
                         display.unit_queued(n)
                     running[executor.submit(plan.task(n))] = n
+                    if getattr(executor, "synchronous", False):
+                        break  # it has finished: report it before the next one runs
             if not running:
                 break
             for fut in executor.wait(list(running)):
