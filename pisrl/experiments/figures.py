@@ -26,6 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from pisrl.experiments import pipeline, storage
+from pisrl.sim.helicopter import EPISODE_STEPS
 
 MANIFEST = ".manifest.json"
 #: the data files a figure may write beside its PNG, in the order its manifest lists them
@@ -53,6 +54,15 @@ def csv_text(columns: Mapping[str, np.ndarray]) -> str:
                 cells.append(str(v))
         buf.write(",".join(cells) + "\n")
     return buf.getvalue()
+
+
+def budget_steps(config: Mapping, default: int = 6_000_000) -> int:
+    """A learning run's budget in simulator steps: its learning episodes (D23) as that many full
+    episodes, else its step budget (``default`` when the configuration names none)."""
+    episodes = config.get("budget_episodes")
+    if episodes:
+        return int(episodes) * EPISODE_STEPS
+    return int(config.get("budget_steps", default))
 
 
 def rows_csv(rows: Iterable[Mapping]) -> str:

@@ -87,16 +87,14 @@ def run_numbers(u, method: str, episodes: int | None) -> dict:
     returns = np.asarray(curve["returns"][:n], dtype=np.float64)
     crashed = np.asarray(curve["crashed"][:n], dtype=bool)
     steps = np.asarray(curve["steps"][:n], dtype=np.int64)
+    mc_crashes = int(np.sum(curve.get("mc_crashed", np.zeros(0, dtype=bool))))  # Fig. 5's
     if method == "pisrl":
         ev = result["eval"]
         greedy = ev["cb_return"]["mean"] / ev["baseline_return"]["mean"]
-        mc_crashes = int(np.sum(curve.get("mc_crashed", np.zeros(0, dtype=bool))))
     elif method == "risk_sensitive":  # no greedy evaluation: it has no teacher to fall back on
         greedy = math.nan
-        mc_crashes = int(np.sum(curve.get("mc_crashed", np.zeros(0, dtype=bool))))
     else:
         greedy = result["best"]["evaluation"]["mean"] / result["teacher_evaluation"]["mean"]
-        mc_crashes = 0
     positions = np.flatnonzero(crashed) / max(1, n)
     return {
         "unit": u.name,
@@ -136,12 +134,10 @@ def risk_table(runs: Mapping[tuple[str, float | None], list[dict]]) -> list[dict
         t, t_lo, t_hi = _interval(key + "/cumulative", [r["cumulative"] for r in rs])
         u, u_lo, u_hi = _interval(key + "/uncrashed", [r["cumulative_uncrashed"] for r in rs])
         g, g_lo, g_hi = _interval(key + "/greedy", [r["greedy_over_teacher"] for r in rs])
+        risk = method == "risk_sensitive"  # its key's second entry is ξ; nothing published
         published = (
-            None
-            if method == "risk_sensitive"
-            else PUBLISHED_TOTAL.get("evolution" if method == "evolution" else sigma)
+            None if risk else PUBLISHED_TOTAL.get("evolution" if method == "evolution" else sigma)
         )
-        risk = method == "risk_sensitive"
         rows.append(
             {
                 "method": method,

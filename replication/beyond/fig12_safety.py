@@ -44,7 +44,6 @@ import numpy as np
 from pisrl.experiments import figures, stats, storage
 from pisrl.experiments.pipeline import draw_context
 from pisrl.experiments.report import row_rng
-from pisrl.sim.helicopter import EPISODE_STEPS
 
 MDP = "2009-1"
 ctx = draw_context()
@@ -120,9 +119,7 @@ for label, prefix, reader, group in LEARNERS:
     for u in done:
         crashes, ret, eval_crashes, teacher = read(u, reader)
         rows.append((label, group, u.name, u.seed, crashes, ret, eval_crashes))
-        c = u.config  # a budget of learning episodes (D23) as its full episodes' steps
-        budget = c["budget_episodes"] * EPISODE_STEPS if c.get("budget_episodes") else None
-        budgets.setdefault(label, set()).add(int(budget or c.get("budget_steps", 0)))
+        budgets.setdefault(label, set()).add(figures.budget_steps(u.config, default=0))
         if prefix == "evolution/teacher/seed-":
             teacher_returns[u.name] = teacher
         used.append(u.name)

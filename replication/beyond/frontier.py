@@ -79,9 +79,7 @@ others = []  # (budget, label, group, runs)
 for key, units in groups("step2", 1).items():
     if key.startswith("search/"):
         continue
-    c = units[0].config
-    # D23: 5 000 learning episodes are the journal's length, drawn with the 30 000 000 steps
-    budget = 30_000_000 if c.get("budget_episodes") else int(c.get("budget_steps", 6_000_000))
+    budget = figures.budget_steps(units[0].config)  # 5 000 episodes (D23): 30 000 000 steps
     others.append((budget, f"PI-SRL {key.split('/')[1]}", "pisrl", [step2_point(u) for u in units]))
     used += [u.name for u in units]
 for key, units in groups("jair_step2", 1).items():  # the journal's risk levels, when planned
@@ -95,7 +93,7 @@ for kind in ("evolution", "shield"):
     for key, units in {**groups(kind, 1), **at_length}.items():
         if units[0].config.get("mdp", "2009-1") != "2009-1":
             continue
-        budget = int(units[0].config.get("budget_steps", 6_000_000))
+        budget = figures.budget_steps(units[0].config)
         label = ("shielded evolution " if kind == "shield" else "evolution from ") + key.split("/")[
             1
         ]
