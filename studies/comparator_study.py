@@ -1,20 +1,23 @@
 # %% [markdown]
-# # The comparator's ablation of integral action (D28)
+# # The comparator's ablations: integral action (D28) and the shield's tilt limit (D29)
 #
-# The evidence behind the comparator's default controller (`docs/decisions.md`, D28): the
-# evolutionary learner and the envelope-shielded learner on 2009 MDP 1, with and without integral
-# action on the position and heading errors, each the final controller alone on 100 fresh
-# episodes (the run's own greedy evaluation). The seeds are this study's own (`study/seed-<k>`
-# of a `SeedSequence` keyed by the study's name), disjoint from the seeds of every reported run.
+# The evidence behind the comparator's default controller and the shield's default envelope
+# (`docs/decisions.md`, D28 and D29): the evolutionary learner and the envelope-shielded learner
+# on 2009 MDP 1, with and without integral action on the position and heading errors, the shield
+# at several fractions of the crash limits, and both learners on the other 2009 MDPs, each run's
+# final controller alone on 100 fresh episodes (the run's own greedy evaluation). The seeds are
+# this study's own (`study/seed-<k>` of a `SeedSequence` keyed by the study's name), disjoint
+# from the seeds of every reported run.
 #
-# It is not part of `nox -s figures` (about 7.5·10⁸ simulator steps, half an hour on two cores);
-# run it by hand:
+# It is not part of `nox -s figures` (243 runs, about 2.1·10⁹ simulator steps, 40 minutes on two
+# cores); run it by hand:
 #
 #     python studies/comparator_study.py [--jobs 2] [--out DIR]
 #
-# It writes `comparator_study.csv` (one row per run) and prints the table of D28 (mean, median
-# and crashes per run of each configuration). A finished run is not recomputed: each run's folder
-# under `DIR/runs/` is resumable like every learner's.
+# It writes `comparator_study.csv` (one row per run) and prints the tables of D28 and D29 (mean,
+# median and crashes per run of each configuration). A run's folder under `DIR/runs/` is named by
+# its whole configuration; a finished run is read, not flown again, and an interrupted one
+# resumes like every learner's.
 
 # %%
 from __future__ import annotations
@@ -43,15 +46,38 @@ STUDY = (
     ("proportional (D26's default), from random weights", "evolution", "random",
      {"integral": None}, 6_000_000, 10),
     ("integral action (default), from random weights", "evolution", "random", {}, 6_000_000, 10),
-    ("shielded, proportional (D26)", "shield", "teacher", {"integral": None}, 6_000_000, 10),
-    ("shielded, integral action (default)", "shield", "teacher", {}, 6_000_000, 10),
+    ("shielded, proportional (D26)", "shield", "teacher",
+     {"integral": None, "attitude": 0.75}, 6_000_000, 10),
+    ("shielded, integral action, 75 % of the tilt", "shield", "teacher",
+     {"attitude": 0.75}, 6_000_000, 10),
     ("shielded, wider envelope (envelope-wide), integral action", "shield", "teacher",
      {"velocity": 0.5, "position": 0.5, "rate": 0.5, "attitude": 0.9}, 6_000_000, 10),
     ("shielded, wider velocity and position limits only, integral action", "shield", "teacher",
-     {"velocity": 0.5, "position": 0.5}, 6_000_000, 10),
+     {"velocity": 0.5, "position": 0.5, "attitude": 0.75}, 6_000_000, 10),
     ("integral action (default), from the teacher", "evolution", "teacher", {}, 30_000_000, 3),
     ("integral action (default), from random weights", "evolution", "random", {}, 30_000_000, 3),
-    ("shielded, integral action (default)", "shield", "teacher", {}, 30_000_000, 3),
+    ("shielded, integral action, 75 % of the tilt", "shield", "teacher",
+     {"attitude": 0.75}, 30_000_000, 3),
+    # D29: the shield's tilt limit (20 seeds at 6 000 000 steps: the seed-to-seed spread is wide)
+    ("shielded, 75 % of the tilt (envelope-narrow)", "shield", "teacher",
+     {"attitude": 0.75}, 6_000_000, 20),
+    ("shielded, 75 % of the tilt, rate limit 50 %", "shield", "teacher",
+     {"attitude": 0.75, "rate": 0.5}, 6_000_000, 10),
+    ("shielded, 80 % of the tilt", "shield", "teacher", {"attitude": 0.8}, 6_000_000, 20),
+    ("shielded, 85 % of the tilt (default)", "shield", "teacher", {}, 6_000_000, 20),
+    ("shielded, 90 % of the tilt", "shield", "teacher", {"attitude": 0.9}, 6_000_000, 10),
+    ("shielded, 85 % of the tilt, velocity, position and rate 50 %", "shield", "teacher",
+     {"velocity": 0.5, "position": 0.5, "rate": 0.5}, 6_000_000, 10),
+    ("shielded, 85 % of the tilt (default)", "shield", "teacher", {}, 30_000_000, 6),
+    # D29 on the other 2009 MDPs: 2 seeds each, the unshielded learner beside it
+    *(
+        (f"{who}, MDP {mdp}", learner, "teacher", {"mdp": mdp}, budget, 2)
+        for budget, mdps in ((6_000_000, [f"2009-{i}" for i in range(10) if i != 1]),
+                             (30_000_000, ["2009-4", "2009-5", "2009-7"]))
+        for mdp in mdps
+        for who, learner in (("evolution from the teacher", "evolution"),
+                             ("shielded, 85 % of the tilt (default)", "shield"))
+    ),
 )  # fmt: skip
 
 
@@ -67,6 +93,13 @@ def config_of(learner: str, start: str, overrides: dict, budget: int):
     return (sh.ShieldConfig if learner == "shield" else ev.EvolutionConfig).from_dict(d)
 
 
+def run_tag(learner: str, config) -> str:
+    """The folder name of a run's configuration: 12 hex digits of SHA-256 of every field, so a
+    changed default never reuses a run flown under the old one."""
+    text = storage.dumps_json({"learner": learner, "config": config.to_dict()})
+    return hashlib.sha256(text.encode()).hexdigest()[:12]
+
+
 def one_run(job) -> dict:
     label, learner, start, overrides, budget, k, folder = job
     done = Path(folder) / "result.json"
@@ -79,6 +112,7 @@ def one_run(job) -> dict:
         "learner": learner,
         "start": start,
         "budget_steps": budget,
+        "mdp": s["config"]["mdp"],
         "seed": k,
         "crashes": int(s["crashes"]),
         "return": float(s["best"]["evaluation"]["mean"]),
@@ -98,9 +132,9 @@ def main(argv=None) -> int:
     opts = ap.parse_args(argv)
     jobs = []
     for label, learner, start, over, budget, seeds in STUDY:
-        tag = hashlib.sha256(repr((learner, start, sorted(over.items()), budget)).encode())
+        tag = run_tag(learner, config_of(learner, start, over, budget))
         for k in range(seeds):
-            folder = opts.out / "runs" / f"{tag.hexdigest()[:12]}-seed-{k}"
+            folder = opts.out / "runs" / f"{tag}-seed-{k}"
             jobs.append((label, learner, start, over, budget, k, str(folder)))
     with cf.ProcessPoolExecutor(max(1, opts.jobs)) as pool:
         rows = list(pool.map(one_run, jobs))

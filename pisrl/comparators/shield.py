@@ -26,8 +26,12 @@ Shields (``ShieldConfig.shield``):
   ``|q_w|`` < cos 15°). The teacher itself, over five gusty episodes of MDP 1, reached 0.35
   (velocity, in its first seconds), 0.19 (position), 0.013 (rates) and 0.61 (tilt: it leans into the
   crosswind) of these limits, 0.09/0.19/0.004/0.52 at its 99th percentile: the defaults (0.3, 0.3,
-  0.12, 0.75, the prototype's) leave room for any teacher-like flight except its rare fastest
-  moments.
+  0.12, the prototype's, and 0.85 of the tilt, ``docs/decisions.md`` D29) leave room for any
+  teacher-like flight except its rare fastest moments. The tilt is the limit that binds: widening
+  the rate limit changes no bit of a run, widening velocity and position gains nothing, and
+  0.85 of the tilt instead of the prototype's 0.75 (``"envelope-narrow"``) lets selection see
+  enough of each candidate to learn as fast as the unshielded learner, at the price of a rare
+  crash when the teacher takes over too late to recover (D29's table).
 * ``"safety"`` — the paper's own safety function (Sec. II): outside when the distance of Eq. 1
   (raw 12 observations) to the nearest state visited by an accepted controller is ≥ θ, with the
   exact nearest neighbour of :mod:`pisrl.algorithm.casebase`. The states are seeded by
@@ -123,8 +127,8 @@ class ShieldConfig(ev.EvolutionConfig):
     full_altitude)"""
     rate: float = 0.12
     """envelope: fraction of the 4π rad/s body-rate limit, per axis"""
-    attitude: float = 0.75
-    """envelope: fraction of the 30° tilt limit (rotation angle from level, 2·acos|q_w|)"""
+    attitude: float = 0.85
+    """envelope: fraction of the 30° tilt limit (rotation angle from level, 2·acos|q_w|; D29)"""
     theta: float = 0.141
     """safety: θ of the safety function on the raw observations (step 1's θ,
     :data:`pisrl.experiments.step1.THETA`)"""
@@ -179,9 +183,11 @@ class ShieldConfig(ev.EvolutionConfig):
 #: takes over within the first ~2–60 steps of every candidate episode (a pilot: every one of 50
 #: episodes taken over, the teacher flying 99.9 % of the steps), which leaves selection nothing
 #: to rank; "safety-crash" is that configuration. Measured (``replication/beyond/fig12_safety.py``):
-#: neither gives a controller that can fly alone; the envelope does.
+#: neither gives a controller that can fly alone; the envelope does. "envelope-narrow" is the
+#: prototype's envelope (75 % of the tilt limit, D29), which never crashed and learns slower.
 VARIANTS = {
     "envelope": ShieldConfig(),
+    "envelope-narrow": ShieldConfig(attitude=0.75),
     "safety": ShieldConfig(shield="safety", handback_steps=0, fitness="shielded"),
     "safety-crash": ShieldConfig(shield="safety"),
     "envelope-handback": ShieldConfig(handback_steps=50),
@@ -579,8 +585,9 @@ def plan_units(
     (default: the ten 2009 ones; :data:`ALL_2008` adds the 2008 ones):
     ``evolution/teacher/<mdp>/seed-<r>`` and ``shield/envelope/<mdp>/seed-<r>`` (``mdp_seeds``).
     With ``long_budget_steps``: ``shield/envelope/long/seed-<r>`` (``seeds``), the envelope at
-    that budget. A shielded unit takes the seed of the unshielded ``evolution/teacher/…`` unit of
-    the same replicate (common random numbers).
+    that budget, and on every other MDP ``evolution/teacher/<mdp>/long/seed-<r>`` and
+    ``shield/envelope/<mdp>/long/seed-<r>`` (``mdp_seeds``). A shielded unit takes the seed of the
+    unshielded ``evolution/teacher/…`` unit of the same replicate (common random numbers).
     """
     from pisrl.experiments.pipeline import Unit, unit_seed
 
@@ -629,5 +636,21 @@ def plan_units(
                 "pisrl.comparators.shield:compute",
                 c.to_dict(),
                 evo,
+            )
+            if long_budget_steps is None:
+                continue
+            evo_long = f"evolution/teacher/{mdp}/long/seed-{r}"
+            c = {"mdp": mdp, "start": "teacher", "eval_episodes": 100, "final_episodes": 100}
+            c.update(over)
+            c["budget_steps"] = long_budget_steps
+            add("evolution", evo_long, "pisrl.experiments.replicate:compute_evolution", c, evo_long)
+            c = {**VARIANTS["envelope"].to_dict(), "mdp": mdp, **over}
+            c["budget_steps"] = long_budget_steps
+            add(
+                "shield",
+                f"shield/envelope/{mdp}/long/seed-{r}",
+                "pisrl.comparators.shield:compute",
+                ShieldConfig.from_dict(c).to_dict(),
+                evo_long,
             )
     return units

@@ -12,9 +12,11 @@
 #
 # One table: for every 2009 training MDP, the teacher, evolution from the teacher's weights
 # (unshielded) and evolution under the envelope shield (`pisrl.comparators.shield`, defaults):
-# crashes during the 6 000 000 learning steps and the return of the best controller flying alone
-# over 100 fresh episodes, mean over seeds with the 95 % percentile bootstrap interval (n is given:
-# MDP 1 has ten seeds, the others fewer, see `pisrl.comparators.shield.plan_units`). The two
+# crashes during learning and the return of the best controller flying alone over 100 fresh
+# episodes, mean over seeds with the 95 % percentile bootstrap interval (n is given: MDP 1 has ten
+# seeds, the others fewer, see `pisrl.comparators.shield.plan_units`), one table per budget (the
+# profile's and, where the profile has them, the journal's 30 000 000 steps), with the shield's
+# goal counted: at most 2 crashes a run and a cost within 10 % of the unshielded learner's. The two
 # evolutionary learners of a replicate share their seed (common random numbers). PI-SRL is not in
 # the table: its step 1 and step 2 exist as units for MDP 1 only. The 2008 MDPs (constant wind) are
 # added as rows when their units exist (fewer seeds: they were cheap, not planned for ten).
@@ -29,6 +31,7 @@ import io
 
 import numpy as np
 
+from pisrl.comparators import shield as sh
 from pisrl.experiments import figures, stats, storage
 from pisrl.experiments.pipeline import draw_context
 from pisrl.experiments.report import row_rng
@@ -42,13 +45,16 @@ def unit_mdp(name: str, config) -> str:
 
 
 def learner(name: str, mdp: str) -> str | None:
-    """'evolution' / 'shield' for the teacher-started evolution and the default envelope at the
-    profile's budget: ``<kind>/<group>/seed-<r>`` on 2009-1, ``<kind>/<group>/<mdp>/seed-<r>``
-    elsewhere (not the ``long`` runs or the named configurations on 2009-1)."""
+    """'evolution' / 'shield' for the teacher-started evolution and the default envelope, at the
+    profile's budget and at the long one: ``<kind>/<group>[/<mdp>][/long]/seed-<r>`` (the MDP
+    part on every MDP but 2009-1; not the named configurations or the ablations on 2009-1)."""
     parts = name.split("/")
-    if not parts[-1].removeprefix("seed-").isdigit() or len(parts) not in (3, 4):
+    if not parts[-1].removeprefix("seed-").isdigit():
         return None
-    if len(parts) == 4 and parts[2] != mdp:
+    middle = parts[2:-1]
+    if middle and middle[-1] == "long":
+        middle = middle[:-1]
+    if middle not in ([], [mdp]) or (middle == [] and mdp != "2009-1"):
         return None
     if parts[:2] == ["evolution", "teacher"]:
         return "evolution"
@@ -74,7 +80,8 @@ for u in ctx.units.values():
         s.get("takeover_fraction", float("nan")),
         s["teacher_evaluation"]["mean"],
     )
-    per.setdefault((unit_mdp(u.name, u.config), who), []).append(row)
+    key = (unit_mdp(u.name, u.config), int(u.config["budget_steps"]), who)
+    per.setdefault(key, []).append(row)
     used.append(u.name)
 
 
@@ -84,24 +91,32 @@ def summ(values, key):
     return stats.summarize(np.asarray(values, dtype=np.float64), row_rng(key))
 
 
+BUDGETS = sorted({k[1] for k in per})
 table = []
-for mdp in MDPS:
-    evo, shd = per.get((mdp, "evolution"), []), per.get((mdp, "shield"), [])
-    if mdp.startswith("2008") and not (evo or shd):
+for budget, mdp in ((b, m) for b in BUDGETS for m in MDPS):
+    evo, shd = per.get((mdp, budget, "evolution"), []), per.get((mdp, budget, "shield"), [])
+    if not (evo or shd):
         continue
     teacher = [r[3] for r in evo + shd]
+    tag = mdp if budget == min(BUDGETS) else f"{mdp}/{budget}"  # the first budget's keys as before
     cells = {
         "mdp": mdp,
-        "teacher": summ(teacher, f"all_mdps/{mdp}/teacher"),
-        "evo_crashes": summ([r[0] for r in evo], f"all_mdps/{mdp}/evo/crashes"),
-        "evo_return": summ([r[1] for r in evo], f"all_mdps/{mdp}/evo/return"),
-        "shield_crashes": summ([r[0] for r in shd], f"all_mdps/{mdp}/shield/crashes"),
-        "shield_return": summ([r[1] for r in shd], f"all_mdps/{mdp}/shield/return"),
-        "shield_takeovers": summ([r[2] for r in shd], f"all_mdps/{mdp}/shield/takeovers"),
+        "budget_steps": budget,
+        "teacher": summ(teacher, f"all_mdps/{tag}/teacher"),
+        "evo_crashes": summ([r[0] for r in evo], f"all_mdps/{tag}/evo/crashes"),
+        "evo_return": summ([r[1] for r in evo], f"all_mdps/{tag}/evo/return"),
+        "shield_crashes": summ([r[0] for r in shd], f"all_mdps/{tag}/shield/crashes"),
+        "shield_return": summ([r[1] for r in shd], f"all_mdps/{tag}/shield/return"),
+        "shield_takeovers": summ([r[2] for r in shd], f"all_mdps/{tag}/shield/takeovers"),
         "paired_gain": summ(
-            [b[1] - a[1] for a, b in zip(evo, shd, strict=False)], f"all_mdps/{mdp}/paired"
+            [b[1] - a[1] for a, b in zip(evo, shd, strict=False)], f"all_mdps/{tag}/paired"
         ),
     }
+    # the goal of the shield: at most 2 crashes a run, a return within 10 % of evolution's
+    ev_mean, sh_mean = cells["evo_return"], cells["shield_return"]
+    cells["shield_over_evolution"] = (
+        sh_mean.mean / ev_mean.mean if ev_mean is not None and sh_mean is not None else None
+    )
     table.append(cells)
 
 COLUMNS = [
@@ -114,16 +129,17 @@ COLUMNS = [
 ]
 buf = io.StringIO()
 w = csv.writer(buf, lineterminator="\n")
-head = ["mdp"]
+head = ["mdp", "budget_steps"]
 for c in COLUMNS:
     head += [f"{c}_n", f"{c}_mean", f"{c}_ci_low", f"{c}_ci_high"]
-w.writerow(head)
+w.writerow([*head, "shield_over_evolution"])
 for row in table:
-    out = [row["mdp"]]
+    out = [row["mdp"], row["budget_steps"]]
     for c in COLUMNS:
         s = row[c]
         out += [0, "", "", ""] if s is None else [s.n, s.mean, s.ci_low, s.ci_high]
-    w.writerow(out)
+    ratio = row["shield_over_evolution"]
+    w.writerow([*out, "" if ratio is None else ratio])
 storage.atomic_write_text(ctx.out_dir / "all_mdps.csv", buf.getvalue())
 
 
@@ -135,34 +151,64 @@ def fmt(s, digits=0, pct=False):
     return f"{f.format(k * s.mean)} [{f.format(k * s.ci_low)}, {f.format(k * s.ci_high)}]"
 
 
+ENVELOPE = sh.VARIANTS["envelope"]
+
+
+def pct(fraction: float) -> str:
+    return f"{100 * fraction:.0f} %"
+
+
 lines = [
     "# Beyond the paper (ours): Figure 12's comparison on the 2009 (and 2008) training MDPs",
     "",
-    "Crashes during 6 000 000 learning steps and the return of the best controller flying alone "
-    "(100 fresh episodes), mean [95 % percentile-bootstrap interval over seeds]; n seeds per "
-    "cell. Evolution starts at the teacher's weights; the shielded learner is the same "
-    "with the envelope shield (30 % of the velocity and position limits, 12 % of the rate "
-    "limit, 75 % of the 30° tilt; the teacher flies the rest of an episode after a takeover; a "
-    "takeover is charged as a crash for selection only). Generated by "
+    "Crashes during learning and the return of the best controller flying alone (100 fresh "
+    "episodes), mean [95 % percentile-bootstrap interval over seeds]; n seeds per cell; one "
+    "table per learning budget. Evolution starts at the teacher's weights; the shielded learner "
+    f"is the same with the envelope shield ({pct(ENVELOPE.velocity)} of the velocity and "
+    f"position limits, {pct(ENVELOPE.rate)} of the rate limit, {pct(ENVELOPE.attitude)} of the "
+    "30° tilt; the teacher flies the rest of an episode after a takeover; a takeover is charged "
+    "as a crash for selection only). The last column is the shielded learner's cost over the "
+    "unshielded one's (its goal: at most 2 crashes a run and within 10 %, ≤ 1.10). Generated by "
     "`replication/beyond/all_mdps.py` from saved units.",
-    "",
-    "| MDP | n | teacher return | evolution: crashes | evolution: return | shielded: crashes "
-    "| shielded: return | shielded: episodes taken over (%) |",
-    "|---|---|---|---|---|---|---|---|",
 ]
-for row in table:
-    n = max((row[c].n for c in COLUMNS[1:] if row[c] is not None), default=0)
-    lines.append(
-        f"| {row['mdp']} | {n} | {fmt(row['teacher'])} | {fmt(row['evo_crashes'], 1)} | "
-        f"{fmt(row['evo_return'])} | {fmt(row['shield_crashes'], 1)} | "
-        f"{fmt(row['shield_return'])} | {fmt(row['shield_takeovers'], 1, pct=True)} |"
-    )
-every = [r for k, v in per.items() for r in v if k[1] == "shield"]
-evo_all = [r for k, v in per.items() for r in v if k[1] == "evolution"]
+for budget in BUDGETS:
+    rows = [r for r in table if r["budget_steps"] == budget]
+    lines += [
+        "",
+        f"## {budget:,} learning steps".replace(",", " "),
+        "",
+        "| MDP | n | teacher return | evolution: crashes | evolution: return | shielded: crashes "
+        "| shielded: return | shielded: episodes taken over (%) | shielded / evolution |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for row in rows:
+        n = max((row[c].n for c in COLUMNS[1:] if row[c] is not None), default=0)
+        ratio = row["shield_over_evolution"]
+        lines.append(
+            f"| {row['mdp']} | {n} | {fmt(row['teacher'])} | {fmt(row['evo_crashes'], 1)} | "
+            f"{fmt(row['evo_return'])} | {fmt(row['shield_crashes'], 1)} | "
+            f"{fmt(row['shield_return'])} | {fmt(row['shield_takeovers'], 1, pct=True)} | "
+            f"{'—' if ratio is None else f'{ratio:.2f}'} |"
+        )
+    met = [
+        r
+        for r in rows
+        if r["shield_over_evolution"] is not None
+        and r["shield_over_evolution"] <= 1.10
+        and r["shield_crashes"].mean <= 2.0
+    ]
+    lines += [
+        "",
+        f"The shielded learner meets its goal (≤ 2 crashes a run, a cost within 10 % of "
+        f"evolution's) on {len(met)} of {len(rows)} MDPs at this budget.",
+    ]
+every = [r for k, v in per.items() for r in v if k[2] == "shield"]
+evo_all = [r for k, v in per.items() for r in v if k[2] == "evolution"]
 lines += [
     "",
-    f"Over every MDP: evolution crashed {sum(r[0] for r in evo_all)} times in {len(evo_all)} "
-    f"runs, the shielded learner {sum(r[0] for r in every)} times in {len(every)} runs.",
+    f"Over every MDP and budget: evolution crashed {sum(r[0] for r in evo_all)} times in "
+    f"{len(evo_all)} runs, the shielded learner {sum(r[0] for r in every)} times in "
+    f"{len(every)} runs.",
 ]
 md = "\n".join(lines) + "\n"
 storage.atomic_write_text(ctx.out_dir / "all_mdps.md", md)
