@@ -278,3 +278,50 @@ def test_the_journal_rows_judge_each_published_claim(tmp_path):
     assert total.verdict == "not" and "1 crashed episodes per run" in total.reason
     assert "49 735" in (out / "REPLICATION.md").read_text(encoding="utf-8")
     check_table_against_samples(out)
+
+
+def test_the_learner_goal_rows_judge_each_goal(tmp_path):
+    """Synthetic comparator runs: from the teacher every goal is met, from random weights the
+    median misses, the shield misses by its crashes at 6 000 000 steps and meets at 30 000 000,
+    and on the other MDPs it is within 10 % of the unshielded learner on 2009-4 only."""
+    runs = {  # name → (budget, mean returns alone per seed, crashes per seed)
+        "evolution/teacher/seed-{r}": (6_000_000, [-340, -345, -330], [40, 41, 39]),
+        "evolution/teacher/long/seed-{r}": (30_000_000, [-226, -227, -225], [40, 40, 40]),
+        "evolution/random/seed-{r}": (6_000_000, [-300, -410, -420], [800, 800, 800]),
+        "shield/envelope/seed-{r}": (6_000_000, [-300, -310, -320], [3, 3, 3]),
+        "shield/envelope/long/seed-{r}": (30_000_000, [-230, -231, -229], [1, 0, 2]),
+        "shield/envelope-wide/seed-{r}": (6_000_000, [-999, -999, -999], [9, 9, 9]),
+        "evolution/teacher/2009-4/seed-{r}": (6_000_000, [-300, -300, -300], [40, 40, 40]),
+        "shield/envelope/2009-4/seed-{r}": (6_000_000, [-315, -315, -315], [1, 1, 1]),
+        "evolution/teacher/2009-7/seed-{r}": (6_000_000, [-300, -300, -300], [40, 40, 40]),
+        "shield/envelope/2009-7/seed-{r}": (6_000_000, [-390, -390, -390], [1, 1, 1]),
+    }
+    units, files = [], {}
+    for pattern, (budget, returns, crashes) in runs.items():
+        for r, (ret, c) in enumerate(zip(returns, crashes, strict=True)):
+            name = pattern.format(r=r)
+            mdp = name.split("/")[2] if name.split("/")[2].startswith("2009-") else "2009-1"
+            units.append(Unit(name.split("/")[0], name, "x:y", {"budget_steps": budget,
+                                                                 "mdp": mdp}, r))  # fmt: skip
+            res = {"best": {"evaluation": {"mean": float(ret)}}, "crashes": c,
+                   "teacher_evaluation": {"mean": -78000.0}}  # fmt: skip
+            files[name] = {"curve.npz": curve(10, crash_at=range(min(c, 10))), "result.json": res}
+    plan = Plan(units, tmp_path)
+    for name, content in files.items():
+        fake_unit(plan, name, content)
+    rows = {r.id: r for r in report.write_report(plan.write_index("goals", 1), tmp_path / "out")}
+
+    def outcome(row_id):
+        return rows[row_id].reason
+
+    assert "goal mean and median ≥ −350: met" in outcome("beyond.goal.evolution.teacher.6000000")
+    assert ": met" in outcome("beyond.goal.evolution.teacher.30000000")
+    assert "not met (median −410" in outcome("beyond.goal.evolution.random.6000000")
+    assert "not met (median −310, 3.0 crashes" in outcome("beyond.goal.shield.envelope.6000000")
+    assert ": met (median −230, 1.0 crashes" in outcome("beyond.goal.shield.envelope.30000000")
+    assert rows["beyond.goal.shield.envelope.6000000"].summary.mean == pytest.approx(-310)
+    mdps = rows["beyond.goal.shield.all_mdps.6000000"]
+    assert "met on 1 of 3 MDPs (not on 2009-1, 2009-7)" in mdps.reason
+    ratios = (310 / (1015 / 3), 315 / 300, 390 / 300)  # 2009-1 misses by its crashes
+    assert mdps.summary.n == 3 and mdps.summary.mean == pytest.approx(np.mean(ratios))
+    assert "beyond.goal.shield.all_mdps.30000000" not in rows  # MDP 1 only at that budget

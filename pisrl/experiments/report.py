@@ -38,7 +38,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pisrl.experiments import stats, storage
+from pisrl.experiments import figures, stats, storage
 from pisrl.experiments.pipeline import DrawContext, draw_context, format_duration
 
 REPORT_SEED = 20120601
@@ -689,6 +689,120 @@ def rows_beyond(ctx: DrawContext) -> list[Row]:
         )
     for kind in ("evolution", "shield"):
         rows += _rows_policy_search(ctx, kind)
+    return rows + rows_learner_goals(ctx)
+
+
+#: The goals of the stronger learners on 2009 MDP 1 (the best controller flying alone on 100
+#: fresh episodes; mean and median over seeds at or above the level), per (kind, group).
+LEARNER_GOALS = {
+    ("evolution", "teacher"): ("evolution from the teacher's weights", -350.0),
+    ("evolution", "random"): ("evolution from random weights", -400.0),
+    ("shield", "envelope"): ("shielded evolution (ours)", -350.0),
+}
+#: The shielded learner's further goals: crashed episodes per run (mean over seeds), and on every
+#: 2009 training MDP a cost within this fraction of the unshielded learner's.
+SHIELD_CRASH_LIMIT = 2.0
+SHIELD_MDP_TOLERANCE = 0.10
+
+
+def _learner_runs(ctx: DrawContext, kind: str, group: str) -> dict[tuple[str, int], list]:
+    """``kind/group[/<mdp>][/long]/seed-<r>`` units by (MDP, budget in steps)."""
+    out: dict[tuple[str, int], list] = {}
+    for u in ctx.of_kind(kind):
+        parts = u.name.split("/")
+        if parts[1] != group or not parts[-1].removeprefix("seed-").isdigit():
+            continue
+        middle = parts[2:-1]
+        if middle and middle[-1] == "long":
+            middle = middle[:-1]
+        if len(middle) > 1 or (middle and not middle[0].startswith(("2008-", "2009-"))):
+            continue  # a named configuration or an ablation
+        mdp = middle[0] if middle else "2009-1"
+        key = (mdp, int(figures.budget_steps(u.config)))
+        out.setdefault(key, []).append(u)
+    return out
+
+
+def _best_alone(u) -> tuple[float, int] | None:
+    """(the best controller's mean return alone, crashed episodes during learning) of a run, or
+    None if its result does not hold them."""
+    s = storage.read_json(u.dir / "result.json")
+    try:
+        return float(s["best"]["evaluation"]["mean"]), int(s["crashes"])
+    except (KeyError, TypeError, ValueError):
+        return None
+
+
+def rows_learner_goals(ctx: DrawContext) -> list[Row]:
+    """Beyond the paper: the stronger learners against their goals on 2009 MDP 1 at each budget
+    (:data:`LEARNER_GOALS`; the shield also at ≤ :data:`SHIELD_CRASH_LIMIT` crashes per run), and
+    the shielded learner against the unshielded one on every MDP both have, per budget."""
+    rows = []
+    runs = {}
+    for key in LEARNER_GOALS:
+        runs[key] = {
+            k: values
+            for k, units in _learner_runs(ctx, *key).items()
+            if None not in (values := [_best_alone(u) for u in units])
+        }
+    for (kind, group), (label, goal) in LEARNER_GOALS.items():
+        for (mdp, budget), values in sorted(runs[(kind, group)].items(), key=lambda kv: kv[0][1]):
+            if mdp != "2009-1":
+                continue
+            returns = np.array([v[0] for v in values])
+            crashes = float(np.mean([v[1] for v in values]))
+            met = float(returns.mean()) >= goal and float(np.median(returns)) >= goal
+            need = f"mean and median ≥ {_num(goal, '{:,.0f}')}"
+            if kind == "shield":
+                met = met and crashes <= SHIELD_CRASH_LIMIT
+                need += f" with ≤ {SHIELD_CRASH_LIMIT:g} crashes per run"
+            outcome = (
+                f"goal {need}: {'met' if met else 'not met'} (median "
+                f"{_num(float(np.median(returns)), '{:,.0f}')}, {crashes:.1f} crashes per run)"
+            )
+            r = Row(
+                f"beyond.goal.{kind}.{group}.{budget}",
+                "beyond",
+                f"{label}, {_num(budget, '{:,.0f}')} steps: the best controller's mean return "
+                f"flying alone — {outcome}",
+                "—",
+                n_of="seeds",
+                fmt="{:,.0f}",
+            )
+            summarize_row(r, returns)
+            r.verdict, r.reason = "—", f"not in the paper; {outcome}"
+            rows.append(r)
+    evo, shd = runs[("evolution", "teacher")], runs[("shield", "envelope")]
+    for budget in sorted({b for _, b in evo} & {b for _, b in shd}):
+        ratios, met, mdps = [], [], []
+        for mdp in sorted({m for m, b in evo if b == budget} & {m for m, b in shd if b == budget}):
+            e, h = evo[(mdp, budget)], shd[(mdp, budget)]
+            ratio = float(np.mean([v[0] for v in h]) / np.mean([v[0] for v in e]))
+            crashes = float(np.mean([v[1] for v in h]))
+            ratios.append(ratio)
+            mdps.append(mdp)
+            if ratio <= 1.0 + SHIELD_MDP_TOLERANCE and crashes <= SHIELD_CRASH_LIMIT:
+                met.append(mdp)
+        if len(mdps) < 2:
+            continue
+        missed = [m for m in mdps if m not in met]
+        outcome = f"met on {len(met)} of {len(mdps)} MDPs" + (
+            f" (not on {', '.join(missed)})" if missed else ""
+        )
+        r = Row(
+            f"beyond.goal.shield.all_mdps.{budget}",
+            "beyond",
+            f"shielded evolution (ours), {_num(budget, '{:,.0f}')} steps: its cost over the "
+            "unshielded learner's on each training MDP — goal on every MDP, ≤ "
+            f"{1 + SHIELD_MDP_TOLERANCE:.2f} with ≤ {SHIELD_CRASH_LIMIT:g} crashes per run: "
+            f"{outcome}",
+            "—",
+            n_of="MDPs",
+            fmt="{:.2f}",
+        )
+        summarize_row(r, ratios)
+        r.verdict, r.reason = "—", f"not in the paper; goal {outcome}"
+        rows.append(r)
     return rows
 
 
