@@ -25,9 +25,17 @@ SMALL = {
 CONFIGS = {
     "evolution-random": ev.EvolutionConfig(start="random", **SMALL),
     "evolution-teacher-batched": ev.EvolutionConfig(start="teacher", batched=True, **SMALL),
-    "shield-envelope-handback": sh.ShieldConfig(start="random", handback_steps=3, **SMALL),
+    # the envelope pinned before D29 (75 % of the tilt): the run loop's bytes, not the default's
+    "shield-envelope-handback": sh.ShieldConfig(
+        start="random", handback_steps=3, attitude=0.75, **SMALL
+    ),
     "shield-safety": sh.ShieldConfig(
-        shield="safety", handback_steps=0, fitness="shielded", seed_episodes=2, **SMALL
+        shield="safety",
+        handback_steps=0,
+        fitness="shielded",
+        seed_episodes=2,
+        attitude=0.75,
+        **SMALL,
     ),
 }
 #: sha256 (first 16 hex digits) of every file of a finished run with seed 5
