@@ -30,7 +30,7 @@ Shields (``ShieldConfig.shield``):
   teacher-like flight except its rare fastest moments. The tilt is the limit that binds: widening
   the rate limit changes no bit of a run, widening velocity and position gains nothing, and
   0.85 of the tilt instead of the prototype's 0.75 (``"envelope-narrow"``) lets selection see
-  enough of each candidate to learn as fast as the unshielded learner, at the price of a rare
+  enough of each candidate to learn nearly as fast as the unshielded learner, at the price of a rare
   crash when the teacher takes over too late to recover (D29's table).
 * ``"safety"`` — the paper's own safety function (Sec. II): outside when the distance of Eq. 1
   (raw 12 observations) to the nearest state visited by an accepted controller is ≥ θ, with the
@@ -586,8 +586,10 @@ def plan_units(
     ``evolution/teacher/<mdp>/seed-<r>`` and ``shield/envelope/<mdp>/seed-<r>`` (``mdp_seeds``).
     With ``long_budget_steps``: ``shield/envelope/long/seed-<r>`` (``seeds``), the envelope at
     that budget, and on every other MDP ``evolution/teacher/<mdp>/long/seed-<r>`` and
-    ``shield/envelope/<mdp>/long/seed-<r>`` (``mdp_seeds``). A shielded unit takes the seed of the
-    unshielded ``evolution/teacher/…`` unit of the same replicate (common random numbers).
+    ``shield/envelope/<mdp>/long/seed-<r>`` (``mdp_seeds``). Every unit of a replicate on one MDP
+    takes the seed of its ``evolution/teacher/…/seed-<r>`` unit at the profile's budget (common
+    random numbers: the same first generation and the same gusts, shielded or not, at both
+    budgets), as on MDP 2009-1.
     """
     from pisrl.experiments.pipeline import Unit, unit_seed
 
@@ -643,7 +645,7 @@ def plan_units(
             c = {"mdp": mdp, "start": "teacher", "eval_episodes": 100, "final_episodes": 100}
             c.update(over)
             c["budget_steps"] = long_budget_steps
-            add("evolution", evo_long, "pisrl.experiments.replicate:compute_evolution", c, evo_long)
+            add("evolution", evo_long, "pisrl.experiments.replicate:compute_evolution", c, evo)
             c = {**VARIANTS["envelope"].to_dict(), "mdp": mdp, **over}
             c["budget_steps"] = long_budget_steps
             add(
@@ -651,6 +653,6 @@ def plan_units(
                 f"shield/envelope/{mdp}/long/seed-{r}",
                 "pisrl.comparators.shield:compute",
                 ShieldConfig.from_dict(c).to_dict(),
-                evo_long,
+                evo,
             )
     return units
