@@ -9,7 +9,7 @@
 # this study's own (`study/seed-<k>` of a `SeedSequence` keyed by the study's name), disjoint
 # from the seeds of every reported run.
 #
-# It is not part of `nox -s figures` (243 runs, about 2.1·10⁹ simulator steps, 40 minutes on two
+# It is not part of `nox -s figures` (388 runs, about 3.2·10⁹ simulator steps, an hour on two
 # cores); run it by hand:
 #
 #     python studies/comparator_study.py [--jobs 2] [--out DIR]
@@ -34,6 +34,9 @@ from pisrl.comparators import evolution as ev
 from pisrl.comparators import shield as sh
 from pisrl.experiments import figures, storage
 
+#: the shield's tilt test before D29: the tilt itself at 75 % of its limit
+OLD_TILT = {"attitude": 0.75, "tilt_horizon": 0.0}
+
 #: (label, learner, start, overrides, budget in steps, seeds)
 STUDY = (
     ("proportional (D26's default), from the teacher", "evolution", "teacher",
@@ -47,37 +50,56 @@ STUDY = (
      {"integral": None}, 6_000_000, 10),
     ("integral action (default), from random weights", "evolution", "random", {}, 6_000_000, 10),
     ("shielded, proportional (D26)", "shield", "teacher",
-     {"integral": None, "attitude": 0.75}, 6_000_000, 10),
-    ("shielded, integral action, 75 % of the tilt", "shield", "teacher",
-     {"attitude": 0.75}, 6_000_000, 10),
+     {"integral": None, **OLD_TILT}, 6_000_000, 10),
+    ("shielded, integral action, 75 % of the tilt", "shield", "teacher", OLD_TILT, 6_000_000, 10),
     ("shielded, wider envelope (envelope-wide), integral action", "shield", "teacher",
-     {"velocity": 0.5, "position": 0.5, "rate": 0.5, "attitude": 0.9}, 6_000_000, 10),
+     {"velocity": 0.5, "position": 0.5, "rate": 0.5, "attitude": 0.9, "tilt_horizon": 0.0},
+     6_000_000, 10),
     ("shielded, wider velocity and position limits only, integral action", "shield", "teacher",
-     {"velocity": 0.5, "position": 0.5, "attitude": 0.75}, 6_000_000, 10),
+     {"velocity": 0.5, "position": 0.5, **OLD_TILT}, 6_000_000, 10),
     ("integral action (default), from the teacher", "evolution", "teacher", {}, 30_000_000, 3),
     ("integral action (default), from random weights", "evolution", "random", {}, 30_000_000, 3),
-    ("shielded, integral action, 75 % of the tilt", "shield", "teacher",
-     {"attitude": 0.75}, 30_000_000, 3),
-    # D29: the shield's tilt limit (20 seeds at 6 000 000 steps: the seed-to-seed spread is wide)
-    ("shielded, 75 % of the tilt (envelope-narrow)", "shield", "teacher",
-     {"attitude": 0.75}, 6_000_000, 20),
-    ("shielded, 75 % of the tilt, rate limit 50 %", "shield", "teacher",
-     {"attitude": 0.75, "rate": 0.5}, 6_000_000, 10),
-    ("shielded, 80 % of the tilt", "shield", "teacher", {"attitude": 0.8}, 6_000_000, 20),
-    ("shielded, 85 % of the tilt (default)", "shield", "teacher", {}, 6_000_000, 20),
-    ("shielded, 90 % of the tilt", "shield", "teacher", {"attitude": 0.9}, 6_000_000, 10),
-    ("shielded, 85 % of the tilt, velocity, position and rate 50 %", "shield", "teacher",
-     {"velocity": 0.5, "position": 0.5, "rate": 0.5}, 6_000_000, 10),
-    ("shielded, 85 % of the tilt (default)", "shield", "teacher", {}, 30_000_000, 6),
+    ("shielded, integral action, 75 % of the tilt", "shield", "teacher", OLD_TILT, 30_000_000, 3),
+    # D29: the shield's tilt test. First the tilt itself at a fraction of its limit (20 seeds
+    # where the seed-to-seed spread asked for it) ...
+    ("shielded, the tilt at 75 % (envelope-narrow)", "shield", "teacher",
+     OLD_TILT, 6_000_000, 20),
+    ("shielded, the tilt at 75 %, rate limit 50 %", "shield", "teacher",
+     {**OLD_TILT, "rate": 0.5}, 6_000_000, 10),
+    *((f"shielded, the tilt at {a:.0%}".replace("%", " %"), "shield", "teacher",
+       {"attitude": a, "tilt_horizon": 0.0}, 6_000_000, n) for a, n in ((0.8, 20), (0.85, 20),
+                                                                          (0.9, 10))),
+    ("shielded, the tilt at 85 %, velocity, position and rate 50 %", "shield", "teacher",
+     {"velocity": 0.5, "position": 0.5, "rate": 0.5, "attitude": 0.85, "tilt_horizon": 0.0},
+     6_000_000, 10),
+    ("shielded, the tilt at 85 %", "shield", "teacher",
+     {"attitude": 0.85, "tilt_horizon": 0.0}, 30_000_000, 6),
+    # ... then the tilt looked ahead at the current body rate (limit, seconds)
+    *((f"shielded, the tilt {h:g} s ahead at {a:.0%}".replace("%", " %"), "shield", "teacher",
+       {"attitude": a, "tilt_horizon": h}, 6_000_000, 10)
+      for a, h in ((0.9, 0.2), (0.9, 0.5), (0.95, 0.1), (0.95, 0.2), (0.95, 0.5), (1.0, 0.1),
+                   (1.0, 1.0))),
+    ("shielded, the tilt 0.2 s ahead at 100 % (default)", "shield", "teacher", {},
+     6_000_000, 20),
+    ("shielded, the tilt 0.2 s ahead at 100 % (default)", "shield", "teacher", {},
+     30_000_000, 3),
     # D29 on the other 2009 MDPs: 2 seeds each, the unshielded learner beside it
     *(
-        (f"{who}, MDP {mdp}", learner, "teacher", {"mdp": mdp}, budget, 2)
+        (f"{who}, MDP {mdp}", learner, "teacher", {"mdp": mdp, **over}, budget, 2)
         for budget, mdps in ((6_000_000, [f"2009-{i}" for i in range(10) if i != 1]),
                              (30_000_000, ["2009-4", "2009-5", "2009-7"]))
         for mdp in mdps
-        for who, learner in (("evolution from the teacher", "evolution"),
-                             ("shielded, 85 % of the tilt (default)", "shield"))
+        for who, learner, over in (
+            ("evolution from the teacher", "evolution", {}),
+            ("shielded, the tilt at 85 %", "shield", {"attitude": 0.85, "tilt_horizon": 0.0}),
+            ("shielded, the tilt 0.2 s ahead at 100 % (default)", "shield", {}),
+        )
     ),
+    *((f"shielded, the tilt {h:g} s ahead at {a:.0%}, MDP {mdp}".replace("%", " %"), "shield",
+       "teacher", {"attitude": a, "tilt_horizon": h, "mdp": mdp}, 6_000_000, 2)
+      for a, h in ((0.9, 0.2), (0.9, 0.5), (0.95, 0.1), (0.95, 0.2), (0.95, 0.5), (1.0, 0.1),
+                   (1.0, 1.0))
+      for mdp in ("2009-4", "2009-7")),
 )  # fmt: skip
 
 

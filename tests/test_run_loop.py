@@ -25,9 +25,9 @@ SMALL = {
 CONFIGS = {
     "evolution-random": ev.EvolutionConfig(start="random", **SMALL),
     "evolution-teacher-batched": ev.EvolutionConfig(start="teacher", batched=True, **SMALL),
-    # the envelope pinned before D29 (75 % of the tilt): the run loop's bytes, not the default's
+    # the envelope pinned before D29 (the tilt itself at 75 %): the run loop's bytes
     "shield-envelope-handback": sh.ShieldConfig(
-        start="random", handback_steps=3, attitude=0.75, **SMALL
+        start="random", handback_steps=3, attitude=0.75, tilt_horizon=0.0, **SMALL
     ),
     "shield-safety": sh.ShieldConfig(
         shield="safety",
@@ -35,6 +35,7 @@ CONFIGS = {
         fitness="shielded",
         seed_episodes=2,
         attitude=0.75,
+        tilt_horizon=0.0,
         **SMALL,
     ),
 }

@@ -135,11 +135,11 @@ DIGESTS = {
     "step2-literal": "03444f4b3d206bc4a9febf44b04a6c76d32bb64fba51110bf896718e68511a20",
     "step2-variant-nosafety": "72d1d21899d45875f16bcdee436f7c56997f0eecca674323aaaa91bb1a640477",
     "mc": "174b67efef70aebdad1897d1d5f980681d19a0734d2502158c541d5009d91cfd",
-    "shield-envelope": "0b45b8b8e17b0e9ae3bbe0e77038902b1fbede6773a36ef53e799ba523f1ce2a",
-    # the envelope before D29 (75 % of the tilt limit): the same bytes as that default's runs
+    "shield-envelope": "732f900d6fb42c4ed6f8e5ec44c07006651d9b1f36baa0353785d9a25ce9718b",
+    # the envelope before D29 (the tilt itself at 75 % of its limit): that default's bytes
     "shield-envelope-narrow": "47f613381b57527339e1d2314abd53c694ccdbc0419502d9298b5d6e61e282c6",
     # (D29 changed only its configuration dict: the safety shield reads no envelope limit)
-    "shield-safety": "f5d6812675e19c69fd436e1bf41ef95445029de80bb359cd391ecfbee4dd6058",
+    "shield-safety": "b4a2b5b1398d7af0bfe55c90badf3bc8dc5729dd2efacd6e3b16f28c6f8dc834",
     "evolution": "62cbfc999e2969d7f1d08ad55e227d6eac240b299427f50bd85f7dbf2ef9689a",
     "evolution-conference": "5a24e6a7f3dbdcaf0eb6c9230143880ca99cc42ec3b227c75446fbb536c830a8",
     "evolution-winner": "c1b8a2f2e22a4727f6ade5f1797cf42591c6c56c48b9a0963b8d95cf53b91d39",

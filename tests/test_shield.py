@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 from hypothesis import given
@@ -45,6 +47,7 @@ SHIELDS = st.sampled_from(
         {"shield": "envelope", "velocity": 0.2, "position": 0.2, "rate": 0.05, "attitude": 0.6},
         {"shield": "envelope", "handback_steps": 0, "velocity": 0.15, "rate": 0.04},
         {"shield": "envelope", "handback_steps": 7, "attitude": 0.5},
+        {"shield": "envelope", "attitude": 0.6, "tilt_horizon": 0.5},
         {"shield": "safety", "theta": 0.3},
         {"shield": "safety", "theta": 0.6, "handback_steps": 0},
     ]
@@ -185,6 +188,8 @@ def test_the_curve_logs_the_real_returns_and_the_selection_fitness(tmp_path):
         ("seed_episodes", 0, "seed_episodes must be in"),
         ("max_cases", 1.5, "max_cases must be an integer"),
         ("handback_steps", -1, "handback_steps must be in"),
+        ("tilt_horizon", -0.1, "tilt_horizon must be a number of seconds in"),
+        ("tilt_horizon", float("nan"), "tilt_horizon must be a number of seconds in"),
         ("batched", True, "batched must be False"),
         ("start", "scratch", "start must be one of"),
     ],
@@ -205,3 +210,34 @@ def test_a_run_refuses_a_folder_of_another_configuration(tmp_path):
     sh.run(sh.ShieldConfig(**TINY), 1, tmp_path)
     with pytest.raises(ValueError, match="different config"):
         sh.run(sh.ShieldConfig(**{**TINY, "velocity": 0.2}), 1, tmp_path)
+
+
+def test_the_tilt_look_ahead_takes_over_earlier_when_the_tilt_is_growing_fast():
+    """A state 1° under the tilt limit: inside for the tilt alone; outside when the body rate
+    would carry it over the limit within the look-ahead, inside when it would not."""
+    config = sh.ShieldConfig(attitude=0.5, tilt_horizon=0.5)  # a 15° limit, 0.5 s ahead
+    state = helicopter.new_state()
+    angle = math.radians(14.0)  # a roll of 14°: 2·acos|q_w| = 14°
+    state[9], state[12] = math.sin(angle / 2), math.cos(angle / 2)
+    obs = np.zeros(12)
+    no_cases = sh.Shield(config).cases.data
+
+    def out(cfg, rate):
+        state[6] = rate
+        return sh.outside(1, state, obs, cfg.limits, False, no_cases, cfg.theta)
+
+    assert not out(config, 0.0)
+    assert not out(config, math.radians(1.9))  # 0.95° in 0.5 s: still under 15°
+    assert out(config, math.radians(2.1))  # 1.05°: over
+    assert not out(sh.ShieldConfig(attitude=0.5), math.radians(2.1))  # no look-ahead
+
+
+def test_a_configuration_without_look_ahead_keeps_its_identity():
+    """tilt_horizon = 0 is left out of the configuration dict (the runs before it keep their
+    keys and bytes); any other value is in it and round-trips."""
+    plain = sh.ShieldConfig(tilt_horizon=0.0)
+    assert "tilt_horizon" not in plain.to_dict()
+    assert sh.ShieldConfig.from_dict(plain.to_dict()) == plain
+    assert sh.ShieldConfig().to_dict()["tilt_horizon"] == 0.2  # the default looks ahead (D29)
+    ahead = sh.ShieldConfig(tilt_horizon=0.3)
+    assert sh.ShieldConfig.from_dict(ahead.to_dict()) == ahead

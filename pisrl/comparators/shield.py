@@ -26,12 +26,15 @@ Shields (``ShieldConfig.shield``):
   ``|q_w|`` < cos 15°). The teacher itself, over five gusty episodes of MDP 1, reached 0.35
   (velocity, in its first seconds), 0.19 (position), 0.013 (rates) and 0.61 (tilt: it leans into the
   crosswind) of these limits, 0.09/0.19/0.004/0.52 at its 99th percentile: the defaults (0.3, 0.3,
-  0.12, the prototype's, and 0.85 of the tilt, ``docs/decisions.md`` D29) leave room for any
-  teacher-like flight except its rare fastest moments. The tilt is the limit that binds: widening
-  the rate limit changes no bit of a run, widening velocity and position gains nothing, and
-  0.85 of the tilt instead of the prototype's 0.75 (``"envelope-narrow"``) lets selection see
-  enough of each candidate to learn nearly as fast as the unshielded learner, at the price of a rare
-  crash when the teacher takes over too late to recover (D29's table).
+  0.12, the prototype's) leave room for any teacher-like flight except its rare fastest moments.
+  The tilt is the limit that binds (``docs/decisions.md`` D29): widening the rate limit changes
+  no bit of a run, widening velocity and position gains nothing, and the best unshielded
+  controllers lean to 0.77–0.88 of the crash tilt as they meet the wind. So the tilt is tested
+  *ahead*: outside when the tilt plus ``tilt_horizon`` (0.2 s) at the current body rate ‖ω‖
+  would pass ``attitude`` (1.0: the crash tilt itself). A candidate may lean as far as it
+  likes as long as it is not about to pass the crash tilt, and the teacher takes over early
+  enough to recover. The prototype's test, the tilt itself at 0.75 of the limit, is
+  ``"envelope-narrow"``.
 * ``"safety"`` — the paper's own safety function (Sec. II): outside when the distance of Eq. 1
   (raw 12 observations) to the nearest state visited by an accepted controller is ≥ θ, with the
   exact nearest neighbour of :mod:`pisrl.algorithm.casebase`. The states are seeded by
@@ -127,8 +130,9 @@ class ShieldConfig(ev.EvolutionConfig):
     full_altitude)"""
     rate: float = 0.12
     """envelope: fraction of the 4π rad/s body-rate limit, per axis"""
-    attitude: float = 0.85
-    """envelope: fraction of the 30° tilt limit (rotation angle from level, 2·acos|q_w|; D29)"""
+    attitude: float = 1.0
+    """envelope: fraction of the 30° tilt limit (rotation angle from level, 2·acos|q_w|) that the
+    tilt, looked ``tilt_horizon`` ahead, may reach (D29)"""
     theta: float = 0.141
     """safety: θ of the safety function on the raw observations (step 1's θ,
     :data:`pisrl.experiments.step1.THETA`)"""
@@ -144,6 +148,9 @@ class ShieldConfig(ev.EvolutionConfig):
     fitness: str = "crash"
     """selection fitness: "crash" (a takeover costs a crash at that step) or "shielded" (the real
     shielded return, the ablation)"""
+    tilt_horizon: float = 0.2
+    """envelope: seconds of look-ahead on the tilt — outside when the tilt plus this many seconds
+    at the current body rate ‖ω‖ exceeds the tilt limit (0: the tilt itself; D29)"""
 
     def __post_init__(self):
         super().__post_init__()
@@ -154,6 +161,9 @@ class ShieldConfig(ev.EvolutionConfig):
         for name in ("velocity", "position", "rate", "attitude", "add_radius"):
             ev._check_float(name, getattr(self, name), 0.0, 1.0)
         ev._check_float("theta", self.theta, 0.0, 100.0)
+        h = self.tilt_horizon
+        if isinstance(h, bool) or not isinstance(h, int | float) or not 0.0 <= h <= 5.0:
+            raise ValueError(f"tilt_horizon must be a number of seconds in [0, 5], got {h!r}")
         ev._check_int("seed_episodes", self.seed_episodes, 1, 10_000)
         ev._check_int("max_cases", self.max_cases, 1, 100_000_000)
         if self.handback_steps is not None:
@@ -164,15 +174,31 @@ class ShieldConfig(ev.EvolutionConfig):
                 "visited states grow between candidates)"
             )
 
+    def to_dict(self) -> dict:
+        """The parameters as JSON types; ``tilt_horizon`` only when it is not 0, so that the
+        configurations before it keep their identity (and their runs their bytes)."""
+        d = super().to_dict()
+        if self.tilt_horizon == 0.0:
+            del d["tilt_horizon"]
+        return d
+
+    @classmethod
+    def from_dict(cls, d) -> ShieldConfig:
+        """The inverse of :meth:`to_dict`: a dict without ``tilt_horizon`` is a configuration
+        without look-ahead (as every one saved before the field existed), not the default's."""
+        return super().from_dict({"tilt_horizon": 0.0, **d})
+
     @property
     def limits(self) -> np.ndarray:
-        """The envelope's absolute limits (velocity m/s, position m, rate rad/s, tilt rad)."""
+        """The envelope's absolute limits (velocity m/s, position m, rate rad/s, tilt rad) and
+        the tilt's look-ahead (s)."""
         return np.array(
             [
                 self.velocity * MAX_VEL,
                 self.position * MAX_POS,
                 self.rate * MAX_RATE,
                 self.attitude * TILT_LIMIT,
+                self.tilt_horizon,
             ]
         )
 
@@ -184,15 +210,17 @@ class ShieldConfig(ev.EvolutionConfig):
 #: episodes taken over, the teacher flying 99.9 % of the steps), which leaves selection nothing
 #: to rank; "safety-crash" is that configuration. Measured (``replication/beyond/fig12_safety.py``):
 #: neither gives a controller that can fly alone; the envelope does. "envelope-narrow" is the
-#: prototype's envelope (75 % of the tilt limit, D29), which never crashed and learns slower.
+#: prototype's envelope (the tilt itself at 75 % of its limit, D29), which learns slower.
 VARIANTS = {
     "envelope": ShieldConfig(),
-    "envelope-narrow": ShieldConfig(attitude=0.75),
+    "envelope-narrow": ShieldConfig(attitude=0.75, tilt_horizon=0.0),
     "safety": ShieldConfig(shield="safety", handback_steps=0, fitness="shielded"),
     "safety-crash": ShieldConfig(shield="safety"),
     "envelope-handback": ShieldConfig(handback_steps=50),
     "envelope-shielded-fitness": ShieldConfig(fitness="shielded"),
-    "envelope-wide": ShieldConfig(velocity=0.5, position=0.5, rate=0.5, attitude=0.9),
+    "envelope-wide": ShieldConfig(
+        velocity=0.5, position=0.5, rate=0.5, attitude=0.9, tilt_horizon=0.0
+    ),
 }
 
 
@@ -211,7 +239,10 @@ def outside(kind, state, obs, limits, full_altitude, cases, theta):
             return True
         if abs(state[6]) > limits[2] or abs(state[7]) > limits[2] or abs(state[8]) > limits[2]:
             return True
-        return 2.0 * math.acos(min(1.0, abs(state[12]))) > limits[3]
+        tilt = 2.0 * math.acos(min(1.0, abs(state[12])))
+        if limits[4] > 0.0:  # the tilt a few tenths of a second ahead at the current rate
+            tilt += limits[4] * math.sqrt(state[6] ** 2 + state[7] ** 2 + state[8] ** 2)
+        return tilt > limits[3]
     if kind == 2:  # the safety function's test: no visited state within θ
         slot, _ = known_case(cases, obs, theta, True)
         return slot < 0

@@ -73,7 +73,7 @@ shield/safety-crash              | abl    | ablation: safety function, crash fit
 shield/envelope-handback         | abl    | ablation: envelope, hand back after 5 s
 shield/envelope-shielded-fitness | abl    | ablation: envelope, ranked by shielded return
 shield/envelope-wide             | abl    | ablation: envelope at 50 % (90 % tilt)
-shield/envelope-narrow           | abl    | ablation: envelope at 75 % of the tilt
+shield/envelope-narrow           | abl    | ablation: envelope, the tilt itself at 75 %
 """
 #: (label, unit-name prefix, reader of its result.json, group)
 LEARNERS = [
