@@ -249,31 +249,25 @@ def compute_evolution(config: dict, seed: int, out_dir: Path, inputs: dict, prog
     evolution.run(evolution.EvolutionConfig.from_dict(config), seed, out_dir, progress=progress)
 
 
-#: Seconds of one core per unit of cost (a simulator step) for each kind of unit, measured on
-#: a 2-core x86-64 machine; :func:`estimate` prefers the rates of the units the cache holds.
+#: Seconds of one core per unit of cost (a simulator step) for each kind of unit;
+#: :func:`estimate` prefers the rates of the units the cache holds. Measured from the paper
+#: profile's own finished units (the sum of their ``timing.json`` wall times over the sum of their
+#: planned steps, 2–114 units a kind) on a 2-core x86-64 machine with both workers busy. A kind's
+#: planned steps are full episodes, so kinds whose episodes crash early (the risk-sensitive
+#: comparator, Fig. 24's poor starts) cost less per planned step than per step flown.
 SECONDS_PER_STEP = {
-    "baseline": 0.4e-6,
-    "step1": 2.0e-6,
-    "step2": 12e-6,
-    # the comparators with integral action (D28), timed beside the journal's runs on a loaded
-    # 2-core machine: 1.9 µs a step (evolution, projected from 3 000 000 steps), 1.8 µs (a whole
-    # envelope-shielded run of 30 000 000 steps)
-    "evolution": 2e-6,
-    "shield": 2e-6,
-    "jair_step1": 2.0e-6,
-    # the journal's PI-SRL runs (θ = 0.3, LFU down to η = 49 735, Θ 5 %, 5 000 episodes), their
-    # timing.json at the committed code: 320–410 s for σ ≤ 9·10⁻⁴ (no crash, 3·10⁷ steps), 470–650 s
-    # at 9·10⁻³ (a growing case base), 270 s at 9·10⁻² (crashes shorten the episodes) per unit of
-    # 3.2·10⁷ planned steps, on a machine shared with other work: ≈ 1.1·10⁻⁵ s per planned step
-    "jair_step2": 11e-6,
-    "jair_evolution": 2e-6,
-    # the journal's remaining study: its units cost 6000 steps per episode; the risk-sensitive
-    # comparator crashes within ~115 steps, so its seconds per (full-episode) step are those of
-    # its per-episode index upkeep: 236 s for 5 000 episodes on a loaded core, ≈ 8e-6
-    "risk_sensitive": 8e-6,
-    "fig24": 11e-6,
-    "known_space": 11e-6,
-    "initial": 1e-6,
+    "baseline": 0.75e-6,
+    "step1": 4.4e-6,
+    "step2": 7.8e-6,
+    "evolution": 1.3e-6,
+    "shield": 2e-6,  # the bench: a whole envelope-shielded run of 30 000 000 steps, 1.8 µs a step
+    "jair_step1": 6.7e-6,
+    "jair_step2": 11.9e-6,
+    "jair_evolution": 1.3e-6,
+    "risk_sensitive": 3.7e-6,
+    "fig24": 7.6e-6,
+    "known_space": 24e-6,
+    "initial": 1.6e-6,
 }
 #: A kind with no finished unit in the cache takes the measured rate of its kin (the journal's
 #: experiment runs the same learners in other configurations; not step 2, whose rate depends on
