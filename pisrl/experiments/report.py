@@ -705,8 +705,9 @@ SHIELD_CRASH_LIMIT = 2.0
 SHIELD_MDP_TOLERANCE = 0.10
 
 
-def _learner_runs(ctx: DrawContext, kind: str, group: str) -> dict[tuple[str, int], list]:
-    """``kind/group[/<mdp>][/long]/seed-<r>`` units by (MDP, budget in steps)."""
+def learner_runs(ctx: DrawContext, kind: str, group: str) -> dict[tuple[str, int], list]:
+    """Complete ``kind/group[/<mdp>][/long]/seed-<r>`` units by (MDP, budget in steps), in plan
+    order (the MDP part on every MDP but 2009-1; not the named configurations or ablations)."""
     out: dict[tuple[str, int], list] = {}
     for u in ctx.of_kind(kind):
         parts = u.name.split("/")
@@ -742,7 +743,7 @@ def rows_learner_goals(ctx: DrawContext) -> list[Row]:
     for key in LEARNER_GOALS:
         runs[key] = {
             k: values
-            for k, units in _learner_runs(ctx, *key).items()
+            for k, units in learner_runs(ctx, *key).items()
             if None not in (values := [_best_alone(u) for u in units])
         }
     for (kind, group), (label, goal) in LEARNER_GOALS.items():
@@ -760,18 +761,11 @@ def rows_learner_goals(ctx: DrawContext) -> list[Row]:
                 f"goal {need}: {'met' if met else 'not met'} (median "
                 f"{_num(float(np.median(returns)), '{:,.0f}')}, {crashes:.1f} crashes per run)"
             )
-            r = Row(
-                f"beyond.goal.{kind}.{group}.{budget}",
-                "beyond",
+            text = (
                 f"{label}, {_num(budget, '{:,.0f}')} steps: the best controller's mean return "
-                f"flying alone — {outcome}",
-                "—",
-                n_of="seeds",
-                fmt="{:,.0f}",
+                f"flying alone — {outcome}"
             )
-            summarize_row(r, returns)
-            r.verdict, r.reason = "—", f"not in the paper; {outcome}"
-            rows.append(r)
+            rows.append(_goal_row(f"beyond.goal.{kind}.{group}.{budget}", text, returns, outcome))
     evo, shd = runs[("evolution", "teacher")], runs[("shield", "envelope")]
     for budget in sorted({b for _, b in evo} & {b for _, b in shd}):
         ratios, met, mdps = [], [], []
@@ -781,7 +775,7 @@ def rows_learner_goals(ctx: DrawContext) -> list[Row]:
             crashes = float(np.mean([v[1] for v in h]))
             ratios.append(ratio)
             mdps.append(mdp)
-            if ratio <= 1.0 + SHIELD_MDP_TOLERANCE and crashes <= SHIELD_CRASH_LIMIT:
+            if shield_meets_goal(ratio, crashes):
                 met.append(mdp)
         if len(mdps) < 2:
             continue
@@ -789,21 +783,30 @@ def rows_learner_goals(ctx: DrawContext) -> list[Row]:
         outcome = f"met on {len(met)} of {len(mdps)} MDPs" + (
             f" (not on {', '.join(missed)})" if missed else ""
         )
-        r = Row(
-            f"beyond.goal.shield.all_mdps.{budget}",
-            "beyond",
+        text = (
             f"shielded evolution (ours), {_num(budget, '{:,.0f}')} steps: its cost over the "
             "unshielded learner's on each training MDP — goal on every MDP, ≤ "
             f"{1 + SHIELD_MDP_TOLERANCE:.2f} with ≤ {SHIELD_CRASH_LIMIT:g} crashes per run: "
-            f"{outcome}",
-            "—",
-            n_of="MDPs",
-            fmt="{:.2f}",
+            f"{outcome}"
         )
-        summarize_row(r, ratios)
-        r.verdict, r.reason = "—", f"not in the paper; goal {outcome}"
-        rows.append(r)
+        row_id = f"beyond.goal.shield.all_mdps.{budget}"
+        rows.append(_goal_row(row_id, text, ratios, f"goal {outcome}", "MDPs", "{:.2f}"))
     return rows
+
+
+def shield_meets_goal(ratio: float, crashes: float) -> bool:
+    """The shielded learner's goal on one MDP: its cost within :data:`SHIELD_MDP_TOLERANCE` of
+    the unshielded learner's (``ratio``, shielded over unshielded) with at most
+    :data:`SHIELD_CRASH_LIMIT` crashes per run."""
+    return ratio <= 1.0 + SHIELD_MDP_TOLERANCE and crashes <= SHIELD_CRASH_LIMIT
+
+
+def _goal_row(row_id, text, samples, outcome, n_of="seeds", fmt="{:,.0f}") -> Row:
+    """A ``beyond.goal.*`` row: its samples summarised, the outcome in its reason."""
+    r = Row(row_id, "beyond", text, "—", n_of=n_of, fmt=fmt)
+    summarize_row(r, samples)
+    r.verdict, r.reason = "—", f"not in the paper; {outcome}"
+    return r
 
 
 def _crash_row(row_id: str, text: str, units, reason: str) -> Row:
