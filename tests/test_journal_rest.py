@@ -322,6 +322,22 @@ def test_report_rows_of_the_journal_statements(tmp_path):
     assert rows["jair.fig24.very_poor.crashes"].verdict == "reproduced"  # better, below -1.9e4
     assert rows["jair.fig23.episode-0"].summary.mean == 1.0
     assert report.rows_journal_rest(_Ctx(tmp_path, {})) == []
+    # A very poor start whose first 100 episodes all crash, and one of its runs whose last 100
+    # also do: the other run's uncrashed episodes give the window's mean, and the reason says
+    # that a window had none.
+    crashed_first = [True] * 100 + [False] * 100
+    units["fig24/very_poor/seed-0"] = (
+        "fig24",
+        curve(tmp_path / "v0", [-1e7] * 100 + [-5e4] * 100, crashed_first),
+        {},
+    )
+    units["fig24/very_poor/seed-1"] = (
+        "fig24", curve(tmp_path / "v1", [-1e7] * 200, [True] * 200), {})  # fmt: skip
+    row = {r.id: r for r in report.rows_journal_rest(_Ctx(tmp_path, units))}[
+        "jair.fig24.very_poor.crashes"
+    ]
+    assert row.verdict == "reproduced"  # from every episode crashed to -5e4, below -1.9e4
+    assert "first 100 none (every episode crashed), last 100 -50,000" in row.reason
 
 
 def test_journal_scripts_without_their_units_write_only_a_manifest(tmp_path):

@@ -942,8 +942,20 @@ def _pisrl_high_risk(ctx: DrawContext) -> list:
 
 
 def _window_mean(curve: dict, part: slice) -> float:
+    """The mean return of the uncrashed episodes in ``part`` of a run (NaN when all crashed)."""
     ret, cr = curve["returns"][part], curve["crashed"][part]
-    return float(ret[~cr].mean()) if (~cr).any() else -math.inf
+    return float(ret[~cr].mean()) if (~cr).any() else math.nan
+
+
+def _runs_window_mean(curves: list[dict], part: slice) -> float:
+    """The mean over runs of :func:`_window_mean`, over the runs with an uncrashed episode in
+    ``part`` (NaN when there is none in any run)."""
+    means = [m for m in (_window_mean(c, part) for c in curves) if not math.isnan(m)]
+    return float(np.mean(means)) if means else math.nan
+
+
+def _uncrashed(value: float) -> str:
+    return "none (every episode crashed)" if math.isnan(value) else f"{value:,.0f}"
 
 
 #: The journal's words on each Fig. 24 start's crashes, as a range of the fraction of crashed
@@ -1066,12 +1078,14 @@ def rows_journal_rest(ctx: DrawContext) -> list[Row]:
         curves = {k: [_curve(u.dir) for u in us] for k, us in starts.items()}
 
         def last(k):
-            return float(np.mean([_window_mean(c, slice(-100, None)) for c in curves[k]]))
+            return _runs_window_mean(curves[k], slice(-100, None))
 
         def first(k):
-            return float(np.mean([_window_mean(c, slice(0, 100)) for c in curves[k]]))
+            return _runs_window_mean(curves[k], slice(0, 100))
 
         near = last("near_optimal") if "near_optimal" in curves else None
+        if near is not None and math.isnan(near):
+            near = None
         claims = {
             "near_optimal": "performance does not degrade (improves slightly)",
             "poor": "reaches the near-optimal level, with more crashes early",
@@ -1106,11 +1120,12 @@ def rows_journal_rest(ctx: DrawContext) -> list[Row]:
                 early = sum(a for a, _ in half) >= sum(b for _, b in half)
                 ok = hi >= near - tol * abs(near) and early
             else:
-                ok = hi > lo and hi < near - tol * abs(near)
+                improved = hi > lo or (math.isnan(lo) and not math.isnan(hi))
+                ok = improved and hi < near - tol * abs(near)
             r.verdict = "no results" if ok is None else ("reproduced" if ok else "not")
             r.reason = (
-                f"mean return without crashed episodes: first 100 {lo:,.0f}, last 100 "
-                f"{hi:,.0f}"
+                f"mean return without crashed episodes: first 100 {_uncrashed(lo)}, last 100 "
+                f"{_uncrashed(hi)}"
                 + ("" if near is None else f"; near-optimal start's last 100 {near:,.0f}")
             )
             rows.append(r)
