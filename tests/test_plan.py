@@ -61,3 +61,57 @@ def test_figures_21_and_22_read_only_the_journal_units():
     for fid, fig in replicate.FIGURES.items():
         if fid not in ("21", "22"):
             assert not any(fig.needs(u.name) for u in units if u.name.startswith("jair/"))
+
+
+class _FakePlan:
+    """What :func:`replicate.estimate` reads of a plan: its units, which are done, and their
+    folders (a finished unit's ``timing.json``)."""
+
+    def __init__(self, tmp_path, units, done):
+        from pisrl.experiments.pipeline import Unit
+
+        self.units = {n: Unit(kind=k, name=n, compute="m:f", cost=c) for n, (k, c) in units.items()}
+        self.done = done
+        self.root = tmp_path
+        for n, wall in done.items():
+            self.folder(n).mkdir(parents=True)
+            (self.folder(n) / "timing.json").write_text(f'{{"wall_time_s": {wall}}}')
+
+    def subset(self, names):
+        return list(names)
+
+    def is_complete(self, name):
+        return name in self.done
+
+    def folder(self, name):
+        return self.root / name.replace("/", "~")
+
+
+def test_the_estimate_takes_the_rate_of_the_nearest_finished_units(tmp_path):
+    units = {
+        "step2/literal/seed-0": ("step2", 1e6),  # done: 10 µs a step
+        "step2/literal/seed-1": ("step2", 1e6),
+        "step2/variant/seed-0": ("step2", 2e6),  # no finished unit of its family: its kind's
+        "pisrl_best/6M/best/seed-0": ("step2", 1e6),  # done: 40 µs a step
+        "pisrl_best/30M/best/seed-0": ("step2", 5e6),  # its group's finished 6M unit
+        "pisrl_best/6M/default-bound/seed-0": ("step2", 1e6),
+        "shield/envelope/2009-3/seed-0": ("shield", 1e6),  # done: 2 µs a step
+        "shield/envelope/2009-4/seed-0": ("shield", 3e6),  # the same family on another MDP
+        "shield/safety/seed-0": ("shield", 1e6),  # nothing of its group done: the group's default
+    }
+    done = {"step2/literal/seed-0": 10.0, "pisrl_best/6M/best/seed-0": 40.0,
+            "shield/envelope/2009-3/seed-0": 2.0}  # fmt: skip
+    plan = _FakePlan(tmp_path, units, done)
+    one = {n: replicate.estimate(plan, [n, *done], 1)["work_s"] for n in units if n not in done}
+    assert one["step2/literal/seed-1"] == pytest.approx(10.0)
+    # the kind's rate pools its finished units: (10 + 40) s over 2e6 steps
+    assert one["step2/variant/seed-0"] == pytest.approx(2e6 * 25e-6)
+    assert one["pisrl_best/30M/best/seed-0"] == pytest.approx(5e6 * 40e-6)
+    assert one["pisrl_best/6M/default-bound/seed-0"] == pytest.approx(40.0)
+    assert one["shield/envelope/2009-4/seed-0"] == pytest.approx(6.0)
+    assert one["shield/safety/seed-0"] == pytest.approx(
+        1e6 * replicate.SECONDS_PER_STEP_BY_PREFIX["shield/safety"]
+    )
+    whole = replicate.estimate(plan, list(units), 2)
+    assert whole["units"] == 6 and whole["work_s"] == pytest.approx(sum(one.values()))
+    assert replicate.rate_family("shield/envelope/2009-3/long/seed-0") == "shield/envelope/*/long"

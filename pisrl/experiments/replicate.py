@@ -252,20 +252,21 @@ def compute_evolution(config: dict, seed: int, out_dir: Path, inputs: dict, prog
 #: Seconds of one core per unit of cost (a simulator step) for each kind of unit;
 #: :func:`estimate` prefers the rates of the units the cache holds. Measured from the paper
 #: profile's own finished units (the sum of their ``timing.json`` wall times over the sum of their
-#: planned steps, 2–114 units a kind) on a 2-core x86-64 machine with both workers busy. A kind's
-#: planned steps are full episodes, so kinds whose episodes crash early (the risk-sensitive
-#: comparator, Fig. 24's poor starts) cost less per planned step than per step flown.
+#: planned steps, 1–131 units a kind, the groups of :data:`SECONDS_PER_STEP_BY_PREFIX` apart) on a
+#: 2-core x86-64 machine with both workers busy. A kind's planned steps are full episodes, so
+#: kinds whose episodes crash early (the risk-sensitive comparator, Fig. 24's very poor start)
+#: cost less per planned step than per step flown.
 SECONDS_PER_STEP = {
     "baseline": 0.75e-6,
     "step1": 4.4e-6,
-    "step2": 7.8e-6,
+    "step2": 11.3e-6,
     "evolution": 1.3e-6,
     "shield": 2e-6,  # the bench: a whole envelope-shielded run of 30 000 000 steps, 1.8 µs a step
     "jair_step1": 6.7e-6,
     "jair_step2": 11.9e-6,
     "jair_evolution": 1.3e-6,
     "risk_sensitive": 3.7e-6,
-    "fig24": 7.6e-6,
+    "fig24": 4.7e-6,
     "known_space": 24e-6,
     "initial": 1.6e-6,
 }
@@ -274,36 +275,82 @@ SECONDS_PER_STEP = {
 #: the case base's size, which θ = 0.3, η and σ change).
 RATE_KIN = {"jair_step1": "step1", "jair_evolution": "evolution"}
 
+#: Groups of units, by name prefix, whose rate is far from their kind's (seconds per planned
+#: step, measured like :data:`SECONDS_PER_STEP`): the frontier's choice keeps up to 100 000 cases
+#: and holds its noise per episode, the safety-shielded learner and Fig. 24's poor start crash
+#: and fly the teacher's fallback often, and step 2 without the safety function crashes every
+#: episode within a few steps.
+SECONDS_PER_STEP_BY_PREFIX = {
+    "pisrl_best/": 20e-6,
+    "shield/safety": 16e-6,
+    "fig24/poor/": 15e-6,
+    "step2/literal-nosafety/": 1.3e-6,
+    "step2/variant-nosafety/": 0.8e-6,
+}
+
+
+def rate_family(name: str) -> str:
+    """The family of a unit whose rate is measured as one: its name without its seed and its MDP
+    (``shield/envelope/2009-3/long/seed-0`` → ``shield/envelope/*/long``)."""
+    parts = [p for p in name.split("/") if not p.startswith("seed-")]
+    return "/".join("*" if _is_mdp(p) else p for p in parts)
+
+
+def _is_mdp(part: str) -> bool:
+    year, _, k = part.partition("-")
+    return year in ("2008", "2009") and k.isdigit()
+
+
+def _rate_prefix(name: str) -> str | None:
+    """The longest prefix of :data:`SECONDS_PER_STEP_BY_PREFIX` that ``name`` starts with."""
+    hits = [p for p in SECONDS_PER_STEP_BY_PREFIX if name.startswith(p)]
+    return max(hits, key=len) if hits else None
+
 
 def estimate(plan: Plan, names: Sequence[str], workers: int) -> dict:
     """The plan's cost before computing: for the units of ``names`` still to compute, their
     simulator steps and the seconds of work they should take, per kind and in all, and the wall
     time on ``workers`` parallel workers (the work divided among them, at least the longest unit).
 
-    Each kind's rate (seconds per simulator step) is measured from the finished units of that
-    kind in the cache (their ``timing.json``) when there are any, else from those of its kin
-    (:data:`RATE_KIN`), else :data:`SECONDS_PER_STEP`.
+    A unit's rate (seconds per simulator step) is the one measured from the finished units in the
+    cache (their ``timing.json``) nearest to it: those of its family (:func:`rate_family`: the
+    same configuration on other seeds or MDPs), else of its group
+    (:data:`SECONDS_PER_STEP_BY_PREFIX`), else the group's default rate, else the measured rate
+    of its kind, else of its kind's kin (:data:`RATE_KIN`), else :data:`SECONDS_PER_STEP`.
     """
     todo = [n for n in plan.subset(names) if not plan.is_complete(n)]
-    done_time: dict[str, float] = {}
-    done_cost: dict[str, float] = {}
+    done_time: dict[tuple[str, str], float] = {}
+    done_cost: dict[tuple[str, str], float] = {}
     for n in plan.subset(names):
         if n in todo:
             continue
         with contextlib.suppress(OSError, ValueError, KeyError, TypeError):
             wall = float(storage.read_json(plan.folder(n) / "timing.json")["wall_time_s"])
-            kind = plan.units[n].kind
-            done_time[kind] = done_time.get(kind, 0.0) + wall
-            done_cost[kind] = done_cost.get(kind, 0.0) + plan.units[n].cost
+            u = plan.units[n]
+            prefix = _rate_prefix(n)
+            keys = [("family", rate_family(n)), ("kind", u.kind)]
+            keys += [("prefix", prefix)] if prefix is not None else []
+            for key in keys:
+                done_time[key] = done_time.get(key, 0.0) + wall
+                done_cost[key] = done_cost.get(key, 0.0) + u.cost
     kinds: dict[str, dict] = {}
     longest = 0.0
     for n in todo:
         u = plan.units[n]
-        source = u.kind
-        if done_cost.get(source, 0.0) <= 0:
-            source = RATE_KIN.get(source, source)
-        measured = done_cost.get(source, 0.0) > 0
-        rate = done_time[source] / done_cost[source] if measured else None
+        prefix = _rate_prefix(n)
+        kin = RATE_KIN.get(u.kind, u.kind)
+        chain = [("family", rate_family(n))]
+        if prefix is not None:
+            chain += [("prefix", prefix), ("default", prefix)]
+        chain += [("kind", u.kind), ("kind", kin)]
+        rate, measured = None, False
+        for key in chain:
+            if key[0] == "default":
+                rate = SECONDS_PER_STEP_BY_PREFIX[key[1]]
+                break
+            if done_cost.get(key, 0.0) > 0 and done_time[key] > 0:
+                rate, measured = done_time[key] / done_cost[key], True
+                break
         rate = rate or SECONDS_PER_STEP.get(u.kind, max(SECONDS_PER_STEP.values()))
         k = kinds.setdefault(u.kind, {"units": 0, "steps": 0.0, "seconds": 0.0})
         k["units"] += 1
