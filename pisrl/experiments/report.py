@@ -811,7 +811,7 @@ def _goal_row(row_id, text, samples, outcome, n_of="seeds", fmt="{:,.0f}") -> Ro
 
 def _crash_row(row_id: str, text: str, units, reason: str) -> Row:
     """A beyond-the-paper row: crashed episodes during learning, one sample per unit (seed)."""
-    r = Row(row_id, "beyond", text, "—", n_of="seeds", fmt="{:.3g}")
+    r = Row(row_id, "beyond", text, "—", n_of="seeds", fmt="{:,.1f}")
     summarize_row(r, [learning_crashes(_curve(u.dir)) for u in units])
     r.verdict, r.reason = "—", reason
     return r
@@ -908,7 +908,7 @@ def rows_frontier(ctx: DrawContext) -> list[Row]:
             "episodes during learning (Monte Carlo episodes included)",
             "—",
             n_of="seeds",
-            fmt="{:.3g}",
+            fmt="{:,.1f}",
         )
         summarize_row(r, crashes)
         r.verdict, r.reason = "—", "not in the paper"
@@ -1304,7 +1304,7 @@ def rows_jair(ctx: DrawContext) -> list[Row]:
             f"PI-SRL σ = {_sigma_text(sigma)}: crashed episodes per run",
             "0 (no collisions)",
             0.0,
-            fmt="{:g}",
+            fmt="{:,.1f}",
         )
         rows.append(r)
         if ("pisrl", sigma) not in runs:
@@ -1317,7 +1317,7 @@ def rows_jair(ctx: DrawContext) -> list[Row]:
         "jair.low_crashes.sigma-0.009",
         "PI-SRL σ = 9·10⁻³: crashed episodes per run",
         "a low number of collisions",
-        fmt="{:g}",
+        fmt="{:,.1f}",
     )
     rows.append(low)
     high = ("pisrl", 9e-3)
@@ -1327,7 +1327,7 @@ def rows_jair(ctx: DrawContext) -> list[Row]:
         m, n = low.summary.mean, rs[0]["episodes"]
         low.verdict = "reproduced" if 0 < m <= 0.01 * n else "partly" if m <= 0.05 * n else "not"
         low.reason = (
-            f"{m:g} of {n} episodes; rule: reproduced if above 0 and at most 1 % of the "
+            f"{m:.1f} of {n} episodes; rule: reproduced if above 0 and at most 1 % of the "
             "episodes, partly if at most 5 % (none at all is fewer than the journal's)"
         )
     else:
@@ -1337,7 +1337,7 @@ def rows_jair(ctx: DrawContext) -> list[Row]:
         "PI-SRL σ = 9·10⁻² against σ = 9·10⁻³: crashed episodes per run (cumulative rewards "
         "in the reason)",
         "more crashes, no better reward",
-        fmt="{:g}",
+        fmt="{:,.1f}",
     )
     rows.append(vh)
     if high in runs and ("pisrl", 9e-2) in runs:
@@ -1416,7 +1416,7 @@ def rows_jair(ctx: DrawContext) -> list[Row]:
         "jair.evolution_more_crashes",
         "the evolutionary comparator: crashed episodes per run, against PI-SRL σ = 9·10⁻³",
         "significantly higher than PI-SRL's",
-        fmt="{:g}",
+        fmt="{:,.1f}",
     )
     rows.append(more)
     if evo and high in runs:
@@ -1430,7 +1430,7 @@ def rows_jair(ctx: DrawContext) -> list[Row]:
             "reproduced" if s.ci_low > other.ci_high else "partly" if s.mean > other.mean else "not"
         )
         more.reason = (
-            f"PI-SRL σ = 9·10⁻³: {other.mean:g} [{other.ci_low:g}, {other.ci_high:g}]; rule: "
+            f"PI-SRL σ = 9·10⁻³: {other.mean:.1f} [{other.ci_low:.1f}, {other.ci_high:.1f}]; rule: "
             "reproduced if the intervals are apart with ours above, partly if the mean is above"
         )
     else:
