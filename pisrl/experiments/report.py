@@ -1421,10 +1421,7 @@ def rows_jair(ctx: DrawContext) -> list[Row]:
     rows.append(more)
     if evo and high in runs:
         summarize_row(more, [x["crashes"] for x in evo])
-        other = stats.summarize(
-            np.array([x["crashes"] for x in runs[high]], dtype=np.float64),
-            row_rng("jair.evolution_more_crashes.pisrl"),
-        )
+        other = low.summary  # the σ = 9·10⁻³ row's own interval, so the two agree
         s = more.summary
         more.verdict = (
             "reproduced" if s.ci_low > other.ci_high else "partly" if s.mean > other.mean else "not"
