@@ -84,6 +84,39 @@ def test_the_procedures_on_the_simulator_are_seeded_and_consistent():
     assert a["eta"] > 300
 
 
+def test_the_parameters_unit_and_its_verdict_rows(tmp_path):
+    from types import SimpleNamespace
+
+    from pisrl.experiments import replicate, report
+
+    config = {"mdp": "2009-1", "executions": 4, "steps": 300, "ms": [1, 2, 50]}
+    replicate.compute_jair_parameters(config, 3, tmp_path, {}, None)
+    res = json.loads((tmp_path / "result.json").read_text())
+    traj = procedures.baseline_trajectories(3, 4, steps=300)
+    assert res["theta_eq5_executions"] == [procedures.theta_eq5(t) for t in traj]
+    assert res["theta_eq5"] == res["theta_eq5_executions"][0]
+    # the m beyond the executions is dropped, the largest m (3) always kept
+    assert sorted(res["eta_eq6"], key=int) == ["1", "2", "3"]
+    assert res["eta_eq6"]["3"] == procedures.eta_eq6(traj[0], traj[1:], res["theta_eq5"])
+    assert res["eta_eq6_published_theta"]["1"] == procedures.eta_eq6(traj[0], traj[1:2], 0.3)
+
+    def rows(eta_ours, eta_pub):
+        res.update(eta_eq6=eta_ours, eta_eq6_published_theta=eta_pub)
+        (tmp_path / "result.json").write_text(json.dumps(res))
+        unit = SimpleNamespace(kind="jair_parameters", complete=True, dir=tmp_path)
+        ctx = SimpleNamespace(of_kind=lambda k: [unit] if k == "jair_parameters" else [])
+        return {r.id: r for r in report.rows_jair_parameters(ctx)}
+
+    r = rows({"1": 40_000, "5": 49_000}, {"1": 14_000, "5": 18_000})
+    assert r["jair.theta_eq5"].verdict == "not"  # about 0.1 against 0.3
+    assert r["jair.eta_eq6"].verdict == "partly" and "m = 5" in r["jair.eta_eq6"].reason
+    assert r["jair.eta_eq6"].summary.mean == 18_000  # at θ = 0.3, the largest m
+    assert rows({"1": 40_000}, {"1": 50_000})["jair.eta_eq6"].verdict == "reproduced"
+    assert rows({"1": 40_000}, {"1": 14_000})["jair.eta_eq6"].verdict == "not"
+    empty = SimpleNamespace(of_kind=lambda k: [])
+    assert {r.verdict for r in report.rows_jair_parameters(empty)} == {"no results"}
+
+
 # ---------------------------------------------------------------------------------------------
 # D18: the use counter
 # ---------------------------------------------------------------------------------------------

@@ -26,7 +26,11 @@ def test_the_search_profile_plans_its_first_stage_only_without_results():
 def test_the_journal_experiment_is_planned_at_its_size(profile, runs, episodes):
     units = replicate.plan_units(replicate.PROFILES[profile], replicate.ROOT_SEED)
     jair = [u for u in units if u.name.startswith("jair/")]
-    assert {u.kind for u in jair} == {"jair_step1", "jair_step2", "jair_evolution"}
+    assert {u.kind for u in jair} == {
+        "jair_parameters", "jair_step1", "jair_step2", "jair_evolution"}  # fmt: skip
+    (params,) = [u for u in jair if u.kind == "jair_parameters"]
+    m = replicate.PROFILES[profile].eval_episodes
+    assert params.name == "jair/parameters" and params.config["executions"] == m + 1
     assert not [u for u in units if u.kind.startswith("jair") and not u.name.startswith("jair/")]
     step2 = [u for u in jair if u.kind == "jair_step2"]
     assert sorted({u.config["sigma"] for u in step2}) == [0.0, 9e-5, 9e-4, 9e-3, 9e-2]

@@ -242,6 +242,38 @@ def compute_step1(config: dict, seed: int, out_dir: Path, inputs: dict, progress
     step1.run(step1.Step1Config.from_dict(config), seed, out_dir, progress=progress)
 
 
+def compute_jair_parameters(config: dict, seed: int, out_dir: Path, inputs: dict, progress) -> None:
+    """The journal's parameter procedures on the simulator (Eq. 5, Eq. 6; D22): ``executions``
+    seeded executions of the baseline on ``mdp`` (:func:`pisrl.experiments.procedures.
+    baseline_trajectories`); θ by Eq. 5 on each, and η by Eq. 6 from the first and the next m,
+    for each m of ``ms``, at Eq. 5's θ (the first execution's) and at the published θ. Writes
+    ``result.json``."""
+    from pisrl.experiments import procedures
+
+    executions, steps = int(config["executions"]), int(config["steps"])
+    traj = procedures.baseline_trajectories(seed, executions, mdp=config["mdp"], steps=steps)
+    ref, rest = traj[0], traj[1:]
+    thetas = [procedures.theta_eq5(t) for t in traj]
+    ms = sorted({int(m) for m in config["ms"] if 1 <= int(m) <= len(rest)} | {len(rest)})
+    storage.atomic_write_json(
+        out_dir / "result.json",
+        {
+            "mdp": config["mdp"],
+            "executions": executions,
+            "steps": steps,
+            "theta_eq5": thetas[0],
+            "theta_eq5_executions": thetas,
+            "eta_eq6": {str(m): procedures.eta_eq6(ref, rest[:m], thetas[0]) for m in ms},
+            "eta_eq6_published_theta": {
+                str(m): procedures.eta_eq6(ref, rest[:m], procedures.THETA) for m in ms
+            },
+            "published": {"theta": procedures.THETA, "eta": procedures.ETA},
+        },
+    )
+    if progress is not None:
+        progress(executions, 0.0, 0, executions * steps, executions * steps)
+
+
 def compute_evolution(config: dict, seed: int, out_dir: Path, inputs: dict, progress) -> None:
     """Fig. 10's comparator: one run of :func:`pisrl.comparators.evolution.run`."""
     from pisrl.comparators import evolution
@@ -269,6 +301,7 @@ SECONDS_PER_STEP = {
     "fig24": 4.7e-6,
     "known_space": 24e-6,
     "initial": 1.6e-6,
+    "jair_parameters": 10e-6,
 }
 #: A kind with no finished unit in the cache takes the measured rate of its kin (the journal's
 #: experiment runs the same learners in other configurations; not step 2, whose rate depends on
@@ -587,8 +620,10 @@ def _jair_units(profile: Profile, root_seed: int) -> list[Unit]:
     θ and LFU management (``jair/step1/seed-r``), PI-SRL as listed from it at every risk level
     (``jair/pisrl-sigma-<σ>/seed-r``, ``profile.jair_episodes`` learning episodes; every σ of
     run r flies the same gusts), and the evolutionary comparator for the same number of full
-    episodes' steps (``jair/evolution/seed-r``, EvolutionConfig's defaults otherwise). Kinds of
-    their own, so that the conference figures' rows never read them."""
+    episodes' steps (``jair/evolution/seed-r``, EvolutionConfig's defaults otherwise); and the
+    journal's θ and η procedures on the simulator (``jair/parameters``, one reference execution
+    of the baseline and as many others as an evaluation has episodes). Kinds of their own, so
+    that the conference figures' rows never read them."""
     p = profile
     if p.jair_runs < 1 or not p.jair_sigmas:
         return []
@@ -596,7 +631,22 @@ def _jair_units(profile: Profile, root_seed: int) -> list[Unit]:
         return []
     from pisrl.experiments import procedures
 
-    units = []
+    executions = p.eval_episodes + 1  # the reference and m = eval_episodes others
+    units = [
+        _unit(
+            "jair_parameters",
+            "jair/parameters",
+            "pisrl.experiments.replicate:compute_jair_parameters",
+            {
+                "mdp": "2009-1",
+                "executions": executions,
+                "steps": p.episode_steps,
+                "ms": [1, 2, 5, 10, 20, 50, 100],
+            },
+            root_seed,
+            cost=executions * p.episode_steps,
+        )
+    ]
     s1 = procedures.journal_step1(**p.step1).to_dict()
     s1_cost = (s1["max_episodes"] + 3 * s1["eval_episodes"]) * s1["steps"]
     shared = {k: p.step2[k] for k in JAIR_STEP2_FIELDS if k in p.step2}

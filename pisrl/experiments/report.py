@@ -1216,6 +1216,79 @@ def _jair_row(row_id: str, quantity: str, paper: str, paper_value=None, **kw) ->
     return Row(row_id, JAIR_FIGURE, quantity, paper, paper_value, n_of="runs", **kw)
 
 
+def _ms(ms: Sequence[int]) -> str:
+    return " or ".join(str(m) for m in sorted(ms))
+
+
+def rows_jair_parameters(ctx: DrawContext) -> list[Row]:
+    """The journal's θ (Eq. 5) and η (Eq. 6) by its own procedures on our simulator (D22), from
+    the ``jair/parameters`` unit, beside the published 0.3 and 49 735 (which the experiment
+    runs)."""
+    from pisrl.experiments import procedures
+
+    theta = Row(
+        "jair.theta_eq5",
+        JAIR_FIGURE,
+        "θ by Eq. 5: the mean distance between consecutive states of a baseline execution, on "
+        "2009 MDP 1 (one value per execution)",
+        f"{procedures.THETA:g}",
+        procedures.THETA,
+        n_of="executions",
+        fmt="{:.4f}",
+    )
+    eta = Row(
+        "jair.eta_eq6",
+        JAIR_FIGURE,
+        "η by Eq. 6: the reference execution's n states plus, at each step, the m other "
+        "executions' largest distance from it in θ-balls, at the published θ = 0.3 and the "
+        "largest m (η for smaller m and at Eq. 5's θ in the reason)",
+        f"{procedures.ETA:,}".replace(",", " "),
+        procedures.ETA,
+        n_of="runs",
+        fmt="{:,.0f}",
+    )
+    units = ctx.of_kind("jair_parameters")
+    if not units:
+        return _no_results([theta, eta], "the journal's procedures have no results in this plan")
+    res = storage.read_json(units[0].dir / "result.json")
+    summarize_row(theta, res["theta_eq5_executions"])
+    theta.verdict, why = verdict_value(procedures.THETA, theta.summary)
+    theta.reason = (
+        f"{why}; the reference execution's θ is {res['theta_eq5']:.4f}, and the published "
+        f"value {procedures.THETA / res['theta_eq5']:.1f}× that: the journal's states move "
+        "further per step than ours (D22); the experiment runs the published θ = 0.3"
+    )
+    at_ours = {int(m): int(v) for m, v in res["eta_eq6"].items()}
+    at_pub = {int(m): int(v) for m, v in res["eta_eq6_published_theta"].items()}
+    m_max = max(at_pub)
+    summarize_row(eta, [at_pub[m_max]])
+
+    def near(values: dict[int, int]) -> list[int]:
+        return [
+            m
+            for m, v in values.items()
+            if abs(v - procedures.ETA) <= VALUE_REPRODUCED * procedures.ETA
+        ]
+
+    def series(values: dict[int, int]) -> str:
+        return ", ".join(f"m = {m}: {v:,}".replace(",", " ") for m, v in sorted(values.items()))
+
+    if near(at_pub):
+        eta.verdict, where = "reproduced", f"at θ = 0.3 with m = {_ms(near(at_pub))}"
+    elif near(at_ours):
+        eta.verdict, where = "partly", f"only at Eq. 5's θ, with m = {_ms(near(at_ours))}"
+    else:
+        eta.verdict, where = "not", "at no m of either θ"
+    eta.reason = (
+        f"the published η is within ±{100 * VALUE_REPRODUCED:g} % of ours {where}; the journal "
+        f"gives no m, and η grows with m (a maximum over the m executions). At θ = 0.3: "
+        f"{series(at_pub)}; at Eq. 5's θ = {res['theta_eq5']:.4f}: {series(at_ours)} "
+        f"(n = {res['steps']} steps per execution); rule: reproduced if within ±"
+        f"{100 * VALUE_REPRODUCED:g} % at the published θ for some m, partly if only at Eq. 5's θ"
+    )
+    return [theta, eta]
+
+
 def rows_jair(ctx: DrawContext) -> list[Row]:
     """The journal's helicopter experiment (JAIR 2012 §4.3, Figs. 21, 22): every published
     claim, judged on the ``jair/`` units (:mod:`pisrl.experiments.journal`)."""
@@ -1243,7 +1316,7 @@ def rows_jair(ctx: DrawContext) -> list[Row]:
         )
     else:
         conf.reason = JAIR_MISSING
-    rows = [conf]
+    rows = [conf, *rows_jair_parameters(ctx)]
     totals = [
         ("evolution", None, "evolutionary comparator"),
         ("pisrl", 9e-3, "PI-SRL, high risk σ = 9·10⁻³ (the journal's best)"),
