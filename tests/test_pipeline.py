@@ -358,3 +358,26 @@ def test_run_unit_never_raises_for_a_failing_compute(tmp_path):
     assert out["status"] == "failed" and out["error"]
     assert Path(out["log"]).is_file()
     assert os.path.isdir(task["dir"])
+
+
+def test_a_resumed_unit_counts_the_time_of_its_interrupted_attempts(tmp_path, monkeypatch):
+    task = Plan(tiny_units(episodes=20, steps=40)[:1], tmp_path).task("baseline/2009-1")
+    folder = Path(task["dir"])
+    # an attempt that failed after spending time: its clock is saved
+    monkeypatch.setattr(pipeline, "PARTIAL_TIMING_INTERVAL_S", 0.0)
+    failing = {**task, "config": {**task["config"], "steps": -1}}
+    assert pipeline.run_unit(failing)["status"] == "failed"
+    assert (folder / pipeline.PARTIAL_TIMING).is_file()
+    # an attempt killed later had saved more; the finishing attempt adds it and removes the file
+    storage.atomic_write_json(folder / pipeline.PARTIAL_TIMING, {"wall_time_s": 100.0})
+    assert pipeline.run_unit(task)["status"] == "done"
+    timing = storage.read_json(folder / "timing.json")
+    assert timing["wall_time_s"] == pytest.approx(100.0 + timing["attempt_s"], abs=1e-3)
+    assert 0 < timing["attempt_s"] < 100
+    assert not (folder / pipeline.PARTIAL_TIMING).exists()
+    assert pipeline.is_complete(folder, task["key"])
+    # a finished unit whose files no longer match starts over with its clock at zero
+    storage.atomic_write_json(folder / pipeline.PARTIAL_TIMING, {"wall_time_s": 50.0})
+    (folder / "evaluation.npz").write_bytes(b"damaged")
+    assert pipeline.run_unit(task)["status"] == "done"
+    assert storage.read_json(folder / "timing.json")["wall_time_s"] < 50

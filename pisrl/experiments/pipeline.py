@@ -13,7 +13,8 @@ Every unit has a **key**, the first 16 hex digits of the SHA-256 of the canonica
         unit.json       written last: key, kind, name, config, seed, inputs, and the SHA-256 of
                         every result file (the unit is complete iff unit.json holds its key and
                         every file it records is there with that digest, :func:`check_unit`)
-        timing.json     wall time, machine, worker (the only file that differs between runs)
+        timing.json     compute time (summed over the attempts that resumed the unit), machine,
+                        worker (the only file that differs between runs)
         error.log       the traceback of the last failed attempt (removed on success)
         …               the unit's own result files, each written atomically
     <cache>/runs/<profile>-<root seed>.json
@@ -80,7 +81,12 @@ from pisrl.experiments import storage
 #: (stats.py is not one of them: step 2's summaries compute their intervals with it.)
 PRESENTATION_MODULES = frozenset({"experiments/report.py", "experiments/progress.py"})
 #: Files of a unit folder that are not results.
-BOOKKEEPING = frozenset({"unit.json", "timing.json", "error.log", ".lock"})
+BOOKKEEPING = frozenset({"unit.json", "timing.json", "timing-partial.json", "error.log", ".lock"})
+#: The compute time a unit has spent so far in attempts that did not finish (interrupted, killed
+#: or failed), written every :data:`PARTIAL_TIMING_INTERVAL_S` while it runs; the attempt that
+#: finishes adds it to its own in ``timing.json`` and removes the file.
+PARTIAL_TIMING = "timing-partial.json"
+PARTIAL_TIMING_INTERVAL_S = 30.0
 #: The root seed of a plan unless the command line gives another (``--seed``).
 DEFAULT_ROOT_SEED = 2012
 #: Minimum seconds between two progress messages of one unit.
@@ -504,6 +510,7 @@ def discard_results(folder: Path) -> None:
             shutil.rmtree(leftover, ignore_errors=True)
         else:
             leftover.unlink(missing_ok=True)
+    (folder / PARTIAL_TIMING).unlink(missing_ok=True)
     with _VERIFIED_LOCK:
         _VERIFIED.pop(str(folder.resolve()), None)
 
@@ -545,6 +552,41 @@ def resolve(spec: str) -> Callable:
     """The function named ``"module:function"``."""
     module, _, attr = spec.partition(":")
     return getattr(importlib.import_module(module), attr)
+
+
+class _Clocked:
+    """A unit's progress callback that also keeps :data:`PARTIAL_TIMING` up to date (at most every
+    :data:`PARTIAL_TIMING_INTERVAL_S`), then forwards to ``inner`` (None: nothing more)."""
+
+    def __init__(self, folder: Path, prior_s: float, t0: float, inner):
+        self.folder, self.prior_s, self.t0, self.inner = folder, prior_s, t0, inner
+        self.last = time.perf_counter()
+
+    def spent(self) -> float:
+        return self.prior_s + time.perf_counter() - self.t0
+
+    def save(self) -> None:
+        with contextlib.suppress(OSError):
+            storage.atomic_write_json(
+                self.folder / PARTIAL_TIMING, {"wall_time_s": round(self.spent(), 3)}
+            )
+
+    def __call__(self, *args):
+        now = time.perf_counter()
+        if now - self.last >= PARTIAL_TIMING_INTERVAL_S:
+            self.last = now
+            self.save()
+        if self.inner is not None:
+            self.inner(*args)
+
+
+def _prior_time(folder: Path) -> float:
+    """The seconds a unit folder's :data:`PARTIAL_TIMING` records (0: none, or unreadable)."""
+    try:
+        value = float(storage.read_json(folder / PARTIAL_TIMING)["wall_time_s"])
+    except (OSError, ValueError, KeyError, TypeError):
+        return 0.0
+    return value if math.isfinite(value) and value > 0 else 0.0
 
 
 class _Throttled:
@@ -603,6 +645,7 @@ def run_unit(task: Mapping, sink: Callable[[tuple], None] | None = None) -> dict
     name = task["name"]
     sink = sink if sink is not None else (_queue_sink if _WORKER_QUEUE is not None else None)
     t0 = time.perf_counter()
+    clock = None
     try:
         with _folder_lock(folder):
             complete, problems = check_unit(folder, task["key"])
@@ -615,7 +658,9 @@ def run_unit(task: Mapping, sink: Callable[[tuple], None] | None = None) -> dict
                 if not ok:
                     detail = f" ({'; '.join(why)})" if why else ""
                     raise PipelineError(f"input {d!r} of {name!r} is not complete{detail}")
-            progress = _Throttled(name, sink) if sink is not None else None
+            clock = _Clocked(
+                folder, _prior_time(folder), t0, _Throttled(name, sink) if sink else None
+            )
             if sink is not None:
                 sink(("start", name))
             fn = resolve(task["compute"])
@@ -624,13 +669,14 @@ def run_unit(task: Mapping, sink: Callable[[tuple], None] | None = None) -> dict
                 int(task["seed"]),
                 folder,
                 {d: Path(p) for d, p in task["inputs"].items()},
-                progress,
+                clock,
             )
             wall = time.perf_counter() - t0
             storage.atomic_write_json(
                 folder / "timing.json",
                 {
-                    "wall_time_s": round(wall, 3),
+                    "wall_time_s": round(clock.spent(), 3),
+                    "attempt_s": round(wall, 3),
                     "machine": storage.machine(),
                     "host": platform.node(),
                     "pid": os.getpid(),
@@ -648,7 +694,10 @@ def run_unit(task: Mapping, sink: Callable[[tuple], None] | None = None) -> dict
             }
             (folder / "error.log").unlink(missing_ok=True)
             storage.atomic_write_json(folder / "unit.json", meta)
+            (folder / PARTIAL_TIMING).unlink(missing_ok=True)
     except BaseException as err:  # noqa: BLE001 - a unit's failure is reported, not raised
+        if clock is not None:
+            clock.save()  # its time counts when the unit is resumed
         if isinstance(err, KeyboardInterrupt | SystemExit):
             raise
         with contextlib.suppress(OSError):
