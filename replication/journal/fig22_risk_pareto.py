@@ -43,42 +43,65 @@ storage.atomic_write_text(ctx.out_dir / "jair_risk.csv", text)
 storage.atomic_write_text(ctx.out_dir / f"{NAME}.csv", text)
 
 # %%
-STYLE = {
-    "pisrl": ("tab:green", "s"),
-    "evolution": ("tab:purple", "o"),
-    "risk_sensitive": ("tab:red", "D"),
-}
-fig, axes = plt.subplots(1, 2, figsize=(13, 5.5), constrained_layout=True)
+# The y axis is the cost, −(cumulative reward), on a log scale with the better values up (as the
+# journal draws its reward), and the x axis symmetric-log from 0 crashes. Each configuration has
+# its own colour and marker in the legend; PI-SRL's risk levels darken with σ. Where several
+# configurations coincide (σ ≤ 9·10⁻⁴: no crash, the same total to 0.2 %), their markers nest.
+pisrl_levels = sorted({float(r["sigma"]) for r in table if r["method"] == "pisrl"})
+xi_levels = sorted({float(r["xi"]) for r in table if r["method"] == "risk_sensitive"})
+
+
+def style(row):
+    """(colour, marker, marker size, filled) of a row of the table."""
+    if row["method"] == "evolution":
+        return "tab:purple", "o", 7, True
+    if row["method"] == "risk_sensitive":
+        k = xi_levels.index(float(row["xi"]))
+        return plt.cm.Reds(0.45 + 0.5 * k / max(1, len(xi_levels) - 1)), "D", 11 - 2.5 * k, k == 2
+    k = pisrl_levels.index(float(row["sigma"]))
+    return plt.cm.Greens(0.35 + 0.6 * k / max(1, len(pisrl_levels) - 1)), "s", 15 - 3 * k, k >= 2
+
+
+fig, axes = plt.subplots(1, 2, figsize=(14, 5.8), layout="constrained")
 for ax, key, title in (
     (axes[0], "cumulative_reward", "(a) cumulative reward over the episodes"),
     (axes[1], "cumulative_reward_uncrashed", "(b) the same without the crashed episodes"),
 ):
-    for i, row in enumerate(table):
+    # an interval reaching 0 cost is drawn down to a tenth of the smallest cost of the panel
+    floor = 0.1 * min(-r[f"{key}_mean"] for r in table if r[f"{key}_mean"] < 0)
+    for row in table:
         method = row["method"]
         level = row["xi"] if method == "risk_sensitive" else row["sigma"]
-        sigma = None if level == "" else float(level)
-        colour = STYLE[method][0]
-        x, y = row["crashes_mean"], row[f"{key}_mean"]
+        label = journal.method_label(method, None if level == "" else float(level))
+        colour, marker, size, filled = style(row)
+        x = row["crashes_mean"]
+        cost = -row[f"{key}_mean"]
+        lo, hi = -row[f"{key}_hi"], -row[f"{key}_lo"]  # the cost's interval
         ax.errorbar(
-            x, y,
+            x, max(cost, floor),
             xerr=[[x - row["crashes_lo"]], [row["crashes_hi"] - x]],
-            yerr=[[y - row[f"{key}_lo"]], [row[f"{key}_hi"] - y]],
-            fmt=STYLE[method][1], color=colour, capsize=3,
+            yerr=[[max(cost, floor) - max(lo, floor)], [max(hi, floor) - max(cost, floor)]],
+            fmt=marker, ms=size, color=colour, mfc=colour if filled else "none", mew=1.4,
+            capsize=3, lw=1, label=label,
         )  # fmt: skip
-        ax.annotate(journal.method_label(method, sigma), (x, y), fontsize=7,
-                    xytext=(4, 4 + 8 * i), textcoords="offset points")  # fmt: skip
-    ax.plot(0, journal.PUBLISHED_TOTAL[9e-4], "kx", ms=9, label="journal: σ = 9e-4 (0 crashes)")
-    ax.axhline(journal.PUBLISHED_TOTAL[9e-3], color="tab:green", ls="--", lw=0.8,
-               label="journal: σ = 9e-3 (crashes: 'a low number')")  # fmt: skip
-    ax.axhline(journal.PUBLISHED_TOTAL["evolution"], color="tab:purple", ls="--", lw=0.8,
-               label="journal: evolutionary (crashes: 'significantly higher')")  # fmt: skip
+    ax.plot(0, -journal.PUBLISHED_TOTAL[9e-4], "kx", ms=10, mew=2,
+            label="journal: σ = 9·10⁻⁴, no crash")  # fmt: skip
+    ax.axhline(-journal.PUBLISHED_TOTAL[9e-3], color="tab:green", ls="--", lw=0.9,
+               label="journal: σ = 9·10⁻³ ('a low number' of crashes)")  # fmt: skip
+    ax.axhline(-journal.PUBLISHED_TOTAL["evolution"], color="tab:purple", ls="--", lw=0.9,
+               label="journal: evolutionary ('significantly' more crashes)")  # fmt: skip
     ax.set_xscale("symlog", linthresh=1)
-    ax.set_yscale("symlog", linthresh=1e6)
-    ax.set_ylim(top=0)
+    ax.set_xlim(-0.4, 2e4)
+    ax.set_xticks([0, 1, 10, 100, 1000, 10000])
+    ax.set_xticklabels(["0", "1", "10", "10²", "10³", "10⁴"])
+    ax.set_yscale("log")
+    ax.invert_yaxis()  # less cost, more reward: up
     ax.set_xlabel("crashed episodes per run (mean, 95 % CI)")
-    ax.set_ylabel("cumulative reward per run (mean, 95 % CI)")
+    ax.set_ylabel("−cumulative reward per run, log (mean, 95 % CI; up is better)")
     ax.set_title(title)
-    ax.legend(fontsize=7, loc="lower left")
+    ax.grid(alpha=0.3, which="major")
+handles, labels = axes[0].get_legend_handles_labels()
+fig.legend(handles, labels, loc="outside right center", fontsize=8, frameon=False)
 episodes = min(r["episodes"] for r in table)
 fig.suptitle(f"Fig. 22 (journal): crashes against cumulative reward over {episodes} episodes, "
              f"{max(r['runs'] for r in table)} runs per configuration")  # fmt: skip
