@@ -12,7 +12,8 @@
 #
 # Crashes during learning per run (x, Monte Carlo episodes included; symmetric log) against the
 # final greedy case-base policy's cost over the teacher's on the same fresh evaluation episodes
-# (y, log; < 1 is better than the teacher), at 6 000 000 and at 30 000 000 simulator steps:
+# (y; < 1 is better than the teacher), at 6 000 000 and at 30 000 000 simulator steps, each
+# budget twice: PI-SRL's range on a linear axis (top), every learner on a log axis (bottom):
 #
 # * faint: every configuration the frontier search evaluated at that budget
 #   (`replication/search/search.json`, `python -m pisrl --profile search`; the mean of its search
@@ -151,14 +152,29 @@ if best_json:
 # ## The figure
 
 # %%
-fig, axes = plt.subplots(1, 3, figsize=(16, 5.6), layout="constrained")
+# Top row: PI-SRL's range of costs (linear, ZOOM), where the search, the re-runs and the ablation
+# lie; bottom row: every learner on a log axis (the comparators end near 0.003 of the teacher's
+# cost, the riskiest configurations far above it). The learning curves span both rows.
+ZOOM = (0.5, 1.3)
+fig = plt.figure(figsize=(17, 11), layout="constrained")
+grid = fig.add_gridspec(2, 3)
+panels = {
+    (budget, zoom): fig.add_subplot(grid[0 if zoom else 1, col])
+    for col, budget in enumerate(BUDGETS)
+    for zoom in (True, False)
+}
+axes = [None, None, fig.add_subplot(grid[:, 2])]
 STYLE = {
     "pisrl": ("tab:blue", "o"),
     "journal": ("tab:cyan", "^"),
     "evolution": ("tab:red", "s"),
     "shield": ("tab:green", "D"),
 }
-for ax, budget in zip(axes[:2], BUDGETS, strict=True):
+ABLATION_STYLE = ("v", "^", "<", ">", "d", "p", "h")
+GROUP_MARKERS = ("o", "s", "D", "^", "v", "<", ">", "p", "h")
+ablations = sorted({v for (_, v) in best_runs if v != "best"})
+for (budget, zoom), ax in panels.items():
+    keep = not zoom  # each point goes once into frontier.csv: from the full panel
     label = search.budget_label(budget)
     if rec is not None:
         layers = [(budget, "search", "0.55")]
@@ -185,7 +201,7 @@ for ax, budget in zip(axes[:2], BUDGETS, strict=True):
                 fp = sorted(p for p, f in zip(pts, front, strict=True) if f)
                 ax.plot(*zip(*fp, strict=True), "-", color="0.4", lw=0.8, alpha=0.6)
                 ax.scatter(*zip(*fp, strict=True), s=40, facecolors="none", edgecolors="k", lw=0.8)
-            for c, p, f in zip(cids, pts, front, strict=True):
+            for c, p, f in zip(cids, pts, front, strict=True) if keep else ():
                 rows.append(
                     {
                         "panel_budget": budget,
@@ -202,7 +218,9 @@ for ax, budget in zip(axes[:2], BUDGETS, strict=True):
     for b, lab, group, runs in others:
         if b != budget or not runs:
             continue
-        color, marker = STYLE[group]
+        color, _ = STYLE[group]
+        kin = [lb for bb, lb, gg, rr in others if gg == group and bb == budget and rr]
+        marker = GROUP_MARKERS[kin.index(lab) % len(GROUP_MARKERS)]  # one per learner of a group
         sc, sg = summary(runs, lab)
         ax.errorbar(
             sc.mean,
@@ -216,10 +234,11 @@ for ax, budget in zip(axes[:2], BUDGETS, strict=True):
             alpha=0.8,
             label=f"{lab} (n={sc.n})",
         )
-        rows.append(
-            {"panel_budget": budget, "source": group, "label": lab, "budget_steps": b,
-             "runs": sc.n, "crashes_mean": sc.mean, "ratio_mean": sg.mean, "pareto": False}
-        )  # fmt: skip
+        if keep:
+            rows.append(
+                {"panel_budget": budget, "source": group, "label": lab, "budget_steps": b,
+                 "runs": sc.n, "crashes_mean": sc.mean, "ratio_mean": sg.mean, "pareto": False}
+            )  # fmt: skip
     for (lab_b, variant), runs in sorted(best_runs.items()):
         if lab_b != label or not runs:
             continue
@@ -230,8 +249,8 @@ for ax, budget in zip(axes[:2], BUDGETS, strict=True):
             sg.mean,
             xerr=[[sc.mean - sc.ci_low], [sc.ci_high - sc.mean]],
             yerr=[[sg.mean - sg.ci_low], [sg.ci_high - sg.mean]],
-            fmt="P" if is_best else "v",
-            color="tab:purple" if is_best else "tab:olive",
+            fmt="P" if is_best else ABLATION_STYLE[ablations.index(variant) % len(ABLATION_STYLE)],
+            color="tab:purple" if is_best else plt.cm.tab10(2 + ablations.index(variant) % 8),
             ms=11 if is_best else 6,
             capsize=3,
             zorder=6 if is_best else 4,
@@ -239,18 +258,29 @@ for ax, budget in zip(axes[:2], BUDGETS, strict=True):
             if is_best
             else f"chosen with {variant} (n={sc.n})",
         )
-        rows.append(
-            {"panel_budget": budget, "source": "pisrl_best", "label": variant,
-             "budget_steps": budget, "runs": sc.n, "crashes_mean": sc.mean,
-             "ratio_mean": sg.mean, "pareto": False}
-        )  # fmt: skip
+        if keep:
+            rows.append(
+                {"panel_budget": budget, "source": "pisrl_best", "label": variant,
+                 "budget_steps": budget, "runs": sc.n, "crashes_mean": sc.mean,
+                 "ratio_mean": sg.mean, "pareto": False}
+            )  # fmt: skip
     ax.axvline(search.CRASH_LIMIT, color="tab:purple", ls=":", lw=0.8)
     ax.set_xscale("symlog", linthresh=1.0)
-    ax.set_yscale("log")
+    ax.set_xlim(-0.4, 2e4)
+    ax.set_xticks([0, 1, 10, 100, 1000, 10000])
+    ax.set_xticklabels(["0", "1", "10", "10²", "10³", "10⁴"])
     ax.set_xlabel("crashed episodes during learning, per run (symmetric log)")
-    ax.set_ylabel("final greedy cost / the teacher's (log; < 1 better)")
-    ax.set_title(f"{budget:,} steps".replace(",", " "))
-    ax.legend(fontsize=6, loc="best")
+    steps = f"{budget:,} steps".replace(",", " ")
+    if zoom:
+        ax.set_ylim(*ZOOM)
+        ax.set_ylabel("final greedy cost / the teacher's (< 1 better)")
+        ax.set_title(f"{steps}: PI-SRL's range")
+    else:
+        ax.set_yscale("log")
+        ax.set_ylabel("final greedy cost / the teacher's (log; < 1 better)")
+        ax.set_title(f"{steps}: every learner")
+        ax.legend(fontsize=6, loc="upper center", bbox_to_anchor=(0.5, -0.14), ncols=2)
+    ax.grid(alpha=0.3)
 
 ax = axes[2]
 for (lab_b, variant), _ in sorted(best_runs.items()):
@@ -265,9 +295,9 @@ for (lab_b, variant), _ in sorted(best_runs.items()):
     steps = curves[0]["steps_done"][:n]
     k = min(20, n)
     smooth = np.convolve(ret, np.ones(k) / k, mode="valid")
-    ax.plot(steps[k - 1 :], -smooth, label=f"chosen at {lab_b} (mean of {len(curves)} seeds)")
+    ax.plot(steps[k - 1 :] / 1e6, -smooth, label=f"chosen at {lab_b} (mean of {len(curves)} seeds)")
 ax.set_yscale("log")
-ax.set_xlabel("step-2 simulator steps")
+ax.set_xlabel("step-2 simulator steps (millions)")
 ax.set_ylabel("cost per episode (−return, 20-episode moving mean)")
 ax.set_title("learning curves of the chosen configurations")
 if ax.lines:
