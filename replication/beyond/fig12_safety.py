@@ -114,6 +114,8 @@ for label, prefix, reader, group in LEARNERS:
         if u.name.startswith(prefix) and u.name[len(prefix) :].isdigit() and on_mdp(u)
     ]
     done = [u for u in units if u.complete]
+    if not units:  # not in this profile's plan
+        continue
     if not done:
         missing.append(f"{label} ({prefix}*: {len(units)} planned, none complete)")
         continue
@@ -201,7 +203,7 @@ STYLE = {
     "shield": ("tab:green", "D"),
     "abl": ("tab:olive", "v"),
 }
-fig, ax = plt.subplots(figsize=(9.5, 5.6), layout="constrained")
+fig, ax = plt.subplots(figsize=(14, 6.5), layout="constrained")
 markers = ["o", "s", "D", "^", "v", "P", "X", "h", "<", ">"]
 for i, (lab, group, sc, sg, _) in enumerate(summary):
     color, marker = STYLE[group]
@@ -224,21 +226,18 @@ for i, (lab, group, sc, sg, _) in enumerate(summary):
         label=f"{lab} (n={sc.n}): {sc.mean:.1f} crashes, {sg.mean:,.0f}",
     )
 ax.set_xscale("symlog", linthresh=1.0)
+ax.set_xlim(-0.4, 3e4)
+ax.set_xticks([0, 1, 10, 100, 1000, 10000])
+ax.set_xticklabels(["0", "1", "10", "10²", "10³", "10⁴"])
 ax.set_yscale("log")
-ax.set_xlabel("crashed episodes during learning (6 000 000 steps unless labelled; symmetric log)")
+ax.grid(alpha=0.3)
+xlabel = "crashed episodes during learning (6 000 000 steps unless labelled; symmetric log)"
+if missing:
+    xlabel += "\nno results yet: " + "; ".join(m.split(" (")[0] for m in missing)
+ax.set_xlabel(xlabel)
 ax.set_ylabel("cost of the final controller flying alone (−return per episode, log)")
 ax.set_title("Figure 12 (ours, beyond the paper): crashes vs final return, 2009 MDP 1")
-ax.legend(fontsize=6.5, loc="upper left", bbox_to_anchor=(1.01, 1.0))
-if missing:
-    ax.text(
-        0.01,
-        0.01,
-        "no results yet: " + "; ".join(m.split(" (")[0] for m in missing),
-        transform=ax.transAxes,
-        fontsize=6,
-        va="bottom",
-        wrap=True,
-    )
+fig.legend(fontsize=7, loc="outside right upper")
 figures.finish(
     ctx.out_dir,
     "fig12_safety",
