@@ -1244,7 +1244,7 @@ def rows_jair_parameters(ctx: DrawContext) -> list[Row]:
         "largest m (η for smaller m and at Eq. 5's θ in the reason)",
         f"{procedures.ETA:,}".replace(",", " "),
         procedures.ETA,
-        n_of="runs",
+        n_of="run of the procedure",
         fmt="{:,.0f}",
     )
     units = ctx.of_kind("jair_parameters")
