@@ -325,3 +325,12 @@ def test_the_learner_goal_rows_judge_each_goal(tmp_path):
     ratios = (310 / (1015 / 3), 315 / 300, 390 / 300)  # 2009-1 misses by its crashes
     assert mdps.summary.n == 3 and mdps.summary.mean == pytest.approx(np.mean(ratios))
     assert "beyond.goal.shield.all_mdps.30000000" not in rows  # MDP 1 only at that budget
+
+
+def test_the_journal_style_numbers_have_three_digits_and_a_power_of_ten():
+    assert report._num(-6.621e9, report.SCI) == "−6.62·10⁹"
+    assert report._num(-18.01e7, report.SCI) == "−1.80·10⁸"
+    assert report._num(9.996e5, report.SCI) == "1.00·10⁶"  # rounds up to the next power
+    assert report._num(-1.23e-3, report.SCI) == "−1.23·10⁻³"
+    assert report._num(0.0, report.SCI) == "0"
+    assert report._num(float("nan"), report.SCI) == "—"

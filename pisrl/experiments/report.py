@@ -117,9 +117,22 @@ class Row:
         }
 
 
+#: A row format: 3 significant digits times a power of ten, as the journal prints its totals.
+SCI = "sci"
+_SUPERSCRIPT = str.maketrans("-0123456789", "⁻⁰¹²³⁴⁵⁶⁷⁸⁹")
+
+
 def _num(x: float, fmt: str) -> str:
     if x is None or not math.isfinite(x):
         return "—"
+    if fmt == SCI:
+        if x == 0:
+            return "0"
+        exp = math.floor(math.log10(abs(x)))
+        mantissa = x / 10.0**exp
+        if round(abs(mantissa), 2) >= 10:  # 9.996 rounds up to the next power
+            mantissa, exp = mantissa / 10, exp + 1
+        return f"{mantissa:.2f}·10{str(exp).translate(_SUPERSCRIPT)}".replace("-", "−")
     return fmt.format(x).replace(",", " ").replace("-", "−")
 
 
@@ -1068,8 +1081,8 @@ def rows_journal_rest(ctx: DrawContext) -> list[Row]:
             worse = r.summary.mean > p_crashes and reward < p_reward
             r.verdict = "reproduced" if worse else "not"
             r.reason = (
-                f"PI-SRL: {p_crashes:,.1f} crashes, cumulative reward {p_reward:.4g}; "
-                f"risk-sensitive: cumulative reward {reward:.4g}; PI-SRL dominates: "
+                f"PI-SRL: {p_crashes:,.1f} crashes, cumulative reward {_num(p_reward, SCI)}; "
+                f"risk-sensitive: cumulative reward {_num(reward, SCI)}; PI-SRL dominates: "
                 f"{'yes' if worse else 'no'}"
             )
         rows.append(r)
@@ -1178,7 +1191,7 @@ def _jair_consistency(journal, crash_mean: float | None) -> Row:
         )
         parts.append(f"{name} {k:.2f}")
     r.reason = (
-        f"a crash on the first step pays {_num(-penalty, '{:.4g}')}; the published totals hold at "
+        f"a crash on the first step pays {_num(-penalty, SCI)}; the published totals hold at "
         f"most {', '.join(parts)} such crashes in 5 000 episodes"
     )
     if crash_mean is not None:
@@ -1187,7 +1200,7 @@ def _jair_consistency(journal, crash_mean: float | None) -> Row:
         )
         if k is not None:
             r.reason += (
-                f" (at our mean crashed-episode return, {_num(crash_mean, '{:.4g}')}: the "
+                f" (at our mean crashed-episode return, {_num(crash_mean, SCI)}: the "
                 f"evolutionary total holds {k:.2f})"
             )
     r.reason += (
@@ -1337,7 +1350,7 @@ def rows_jair(ctx: DrawContext) -> list[Row]:
             "the runs)",
             published_text[sigma],
             published,
-            fmt="{:.4g}",
+            fmt=SCI,
         )
         rows.append(r)
         if key not in runs:
@@ -1351,7 +1364,7 @@ def rows_jair(ctx: DrawContext) -> list[Row]:
         uncrashed = float(np.mean([x["cumulative_uncrashed"] for x in rs]))
         per_ep = float(np.mean([x["mean_uncrashed"] for x in rs]))
         share = 1 - uncrashed / r.summary.mean if r.summary.mean else math.nan
-        g = "{:.4g}"
+        g = SCI
         each = (
             f"an uncrashed episode returns {_num(per_ep, g)}"
             if math.isfinite(per_ep)
@@ -1424,8 +1437,9 @@ def rows_jair(ctx: DrawContext) -> list[Row]:
             "reproduced" if more and no_better else "partly" if more or no_better else "not"
         )
         vh.reason = (
-            f"crashes {ca:g} vs {cb:g}, cumulative reward {ra:.4g} vs {rb:.4g}; rule: "
-            "reproduced if more crashes and a cumulative reward no higher, partly if one of both"
+            f"crashes {ca:.1f} vs {cb:.1f}, cumulative reward {_num(ra, SCI)} vs "
+            f"{_num(rb, SCI)}; rule: reproduced if more crashes and a cumulative reward no "
+            "higher, partly if one of both"
         )
     else:
         _no_results([vh], JAIR_MISSING)
