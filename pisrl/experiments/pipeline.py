@@ -645,7 +645,6 @@ def run_unit(task: Mapping, sink: Callable[[tuple], None] | None = None) -> dict
     name = task["name"]
     sink = sink if sink is not None else (_queue_sink if _WORKER_QUEUE is not None else None)
     t0 = time.perf_counter()
-    clock = None
     try:
         with _folder_lock(folder):
             complete, problems = check_unit(folder, task["key"])
@@ -664,13 +663,17 @@ def run_unit(task: Mapping, sink: Callable[[tuple], None] | None = None) -> dict
             if sink is not None:
                 sink(("start", name))
             fn = resolve(task["compute"])
-            fn(
-                dict(task["config"]),
-                int(task["seed"]),
-                folder,
-                {d: Path(p) for d, p in task["inputs"].items()},
-                clock,
-            )
+            try:
+                fn(
+                    dict(task["config"]),
+                    int(task["seed"]),
+                    folder,
+                    {d: Path(p) for d, p in task["inputs"].items()},
+                    clock,
+                )
+            except BaseException:
+                clock.save()  # under the lock: its time counts when the unit is resumed
+                raise
             wall = time.perf_counter() - t0
             storage.atomic_write_json(
                 folder / "timing.json",
@@ -696,8 +699,6 @@ def run_unit(task: Mapping, sink: Callable[[tuple], None] | None = None) -> dict
             storage.atomic_write_json(folder / "unit.json", meta)
             (folder / PARTIAL_TIMING).unlink(missing_ok=True)
     except BaseException as err:  # noqa: BLE001 - a unit's failure is reported, not raised
-        if clock is not None:
-            clock.save()  # its time counts when the unit is resumed
         if isinstance(err, KeyboardInterrupt | SystemExit):
             raise
         with contextlib.suppress(OSError):
