@@ -119,3 +119,24 @@ def test_the_estimate_takes_the_rate_of_the_nearest_finished_units(tmp_path):
     whole = replicate.estimate(plan, list(units), 2)
     assert whole["units"] == 6 and whole["work_s"] == pytest.approx(sum(one.values()))
     assert replicate.rate_family("shield/envelope/2009-3/long/seed-0") == "shield/envelope/*/long"
+
+
+@pytest.mark.parametrize("profile", ["paper", "quick"])
+def test_the_readme_prices_each_profile_as_the_plan_does(profile, tmp_path):
+    """The README's cost table is the estimate of an empty cache on two workers (units, steps,
+    work, wall), so a change of the plan or of its rates shows here until the README follows."""
+    from pathlib import Path
+
+    from pisrl.experiments import pipeline
+
+    readme = (Path(__file__).resolve().parent.parent / "README.md").read_text(encoding="utf-8")
+    (line,) = [ln for ln in readme.splitlines() if ln.startswith(f"| `{profile}`")]
+    _, _, units, steps, work, wall, _ = (c.strip() for c in line.split("|"))
+    plan = pipeline.Plan(replicate.plan_units(replicate.PROFILES[profile], 2012), tmp_path)
+    cost = replicate.estimate(plan, list(plan.units), 2)
+    mantissa, exp = f"{cost['steps']:.1e}".split("e")
+    sup = str(int(exp)).translate(str.maketrans("0123456789", "⁰¹²³⁴⁵⁶⁷⁸⁹"))
+    assert int(units) == cost["units"] == len(plan.units)
+    assert steps == f"{mantissa}·10{sup}"
+    assert work == pipeline.format_duration(cost["work_s"])
+    assert wall == pipeline.format_duration(cost["wall_s"])
