@@ -338,6 +338,20 @@ def test_report_rows_of_the_journal_statements(tmp_path):
     ]
     assert row.verdict == "reproduced"  # from every episode crashed to -5e4, below -1.9e4
     assert "first 100 none (every episode crashed), last 100 -50,000" in row.reason
+    # crashing in nearly every episode throughout is no improvement, whatever the few uncrashed
+    # episodes return
+    rare = [True] * 200
+    rare[10], rare[150] = False, False
+    returns = [-1e7] * 200
+    returns[10], returns[150] = -9e4, -5e4
+    units["fig24/very_poor/seed-0"] = ("fig24", curve(tmp_path / "v2", returns, rare), {})
+    units["fig24/very_poor/seed-1"] = ("fig24", curve(tmp_path / "v3", returns, rare), {})
+    row = {r.id: r for r in report.rows_journal_rest(_Ctx(tmp_path, units))}[
+        "jair.fig24.very_poor.crashes"
+    ]
+    assert (
+        row.verdict == "not" and "crashed episodes: first 100 99.0 %, last 100 99.0 %" in row.reason
+    )
 
 
 def test_journal_scripts_without_their_units_write_only_a_manifest(tmp_path):

@@ -1096,6 +1096,10 @@ def rows_journal_rest(ctx: DrawContext) -> list[Row]:
         def first(k):
             return _runs_window_mean(curves[k], slice(0, 100))
 
+        def crash_rate(k, part):
+            """The fraction of crashed episodes in ``part`` of every run of start ``k``."""
+            return float(np.mean(np.concatenate([c["crashed"][part] for c in curves[k]])))
+
         near = last("near_optimal") if "near_optimal" in curves else None
         if near is not None and math.isnan(near):
             near = None
@@ -1133,13 +1137,27 @@ def rows_journal_rest(ctx: DrawContext) -> list[Row]:
                 early = sum(a for a, _ in half) >= sum(b for _, b in half)
                 ok = hi >= near - tol * abs(near) and early
             else:
-                improved = hi > lo or (math.isnan(lo) and not math.isnan(hi))
-                ok = improved and hi < near - tol * abs(near)
+                # improves: fewer crashed episodes at the end when most episodes crash (their few
+                # uncrashed returns say little), a better uncrashed return when most survive
+                c_lo, c_hi = crash_rate(k, slice(0, 100)), crash_rate(k, slice(-100, None))
+                if max(c_lo, c_hi) >= 0.5:
+                    improved = c_hi <= c_lo - 0.01
+                else:
+                    improved = hi > lo
+                ok = improved and not math.isnan(hi) and hi < near - tol * abs(near)
             r.verdict = "no results" if ok is None else ("reproduced" if ok else "not")
             r.reason = (
                 f"mean return without crashed episodes: first 100 {_uncrashed(lo)}, last 100 "
-                f"{_uncrashed(hi)}"
+                f"{_uncrashed(hi)}; crashed episodes: first 100 "
+                f"{100 * crash_rate(k, slice(0, 100)):.1f} %, last 100 "
+                f"{100 * crash_rate(k, slice(-100, None)):.1f} %"
                 + ("" if near is None else f"; near-optimal start's last 100 {near:,.0f}")
+                + (
+                    "; rule: improves = 1 point fewer crashed episodes at the end when most crash, "
+                    "a better uncrashed return when most do not"
+                    if k == "very_poor"
+                    else ""
+                )
             )
             rows.append(r)
     rows += _fig24_start_rows(ctx)
