@@ -210,3 +210,14 @@ def test_the_search_record_of_an_empty_cache_chooses_nothing(tmp_path, capsys):
     assert rec["stages"]["s0"]["ranking"] is None
     assert search.read_chosen(out / search.CHOSEN_FILE) == []
     assert len(rec["seeds"]) == len(search._replicates(search.DESIGN))
+
+
+def test_the_record_is_read_from_the_repository_the_command_runs_from(tmp_path, monkeypatch):
+    # an installed package (the nox sessions install it) finds the record of the checkout it
+    # runs from, not beside its own files
+    (tmp_path / "replication" / "search").mkdir(parents=True)
+    monkeypatch.chdir(tmp_path)
+    assert search.record_dir() == tmp_path / "replication" / "search"
+    assert search.read_chosen() == []  # a record folder without choices
+    monkeypatch.chdir(tmp_path / "replication")  # elsewhere: the source tree's record
+    assert search.record_dir() == search.storage.REPO_ROOT / search.RECORD_DIR

@@ -76,8 +76,20 @@ from pisrl.experiments import storage
 from pisrl.experiments.pipeline import Plan, Unit, unit_seed
 from pisrl.experiments.step2 import ImprovementConfig
 
-#: Where the committed search results are (``python -m pisrl --profile search`` writes them).
-RECORD_DIR = storage.REPO_ROOT / "replication" / "search"
+#: Where the committed search results are, under a repository's root (``python -m pisrl
+#: --profile search`` writes them there).
+RECORD_DIR = Path("replication") / "search"
+
+
+def record_dir() -> Path:
+    """The committed search record: :data:`RECORD_DIR` of the folder the command runs from (the
+    pipeline runs from the repository's root, also when the package is installed elsewhere), else
+    of the package's source tree."""
+    for root in dict.fromkeys((Path.cwd(), storage.REPO_ROOT)):
+        if (root / RECORD_DIR).is_dir():
+            return root / RECORD_DIR
+    return storage.REPO_ROOT / RECORD_DIR
+
 CHOSEN_FILE = "chosen.json"
 RECORD_FORMAT = "pisrl.search"
 RECORD_VERSION = 1
@@ -572,7 +584,7 @@ def write_record(state: SearchState, root_seed: int, out_dir: str | Path, design
 
 def read_chosen(path: str | Path | None = None) -> list[dict]:
     """The chosen configurations of a committed search (``[]`` when there is no file)."""
-    path = Path(path) if path is not None else RECORD_DIR / CHOSEN_FILE
+    path = Path(path) if path is not None else record_dir() / CHOSEN_FILE
     if not path.is_file():
         return []
     data = storage.read_json(path, ("chosen",), "the search's choices")
