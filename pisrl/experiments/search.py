@@ -90,6 +90,7 @@ def record_dir() -> Path:
             return root / RECORD_DIR
     return storage.REPO_ROOT / RECORD_DIR
 
+
 CHOSEN_FILE = "chosen.json"
 RECORD_FORMAT = "pisrl.search"
 RECORD_VERSION = 1
