@@ -77,6 +77,20 @@ def rows_csv(rows: Iterable[Mapping]) -> str:
     return buf.getvalue()
 
 
+def crash_axis(ax, right: float = 2e4) -> None:
+    """A crash-count x axis: symmetric-log from 0 (linear below 1) to ``right``, ticked at 0 and
+    the powers of ten, with no negative side (a count is never below 0)."""
+    ax.set_xscale("symlog", linthresh=1.0)
+    ax.set_xlim(-0.4, right)
+    ticks = [0] + [10**k for k in range(int(np.log10(right)) + 1)]
+    ax.set_xticks(ticks)
+    ax.set_xticklabels(["0", "1", "10"] + [f"10{_sup(k)}" for k in range(2, len(ticks) - 1)])
+
+
+def _sup(k: int) -> str:
+    return str(k).translate(str.maketrans("0123456789", "⁰¹²³⁴⁵⁶⁷⁸⁹"))
+
+
 def save_png(fig, path: Path, *, dpi: int = 120) -> Path:
     """Write a matplotlib figure atomically, without the software/date metadata; close it."""
     import matplotlib.pyplot as plt

@@ -225,10 +225,7 @@ for i, (lab, group, sc, sg, _) in enumerate(summary):
         mfc="none" if group == "abl" else color,
         label=f"{lab} (n={sc.n}): {sc.mean:.1f} crashes, {sg.mean:,.0f}",
     )
-ax.set_xscale("symlog", linthresh=1.0)
-ax.set_xlim(-0.4, 3e4)
-ax.set_xticks([0, 1, 10, 100, 1000, 10000])
-ax.set_xticklabels(["0", "1", "10", "10²", "10³", "10⁴"])
+figures.crash_axis(ax, right=3e4)
 ax.set_yscale("log")
 ax.grid(alpha=0.3)
 xlabel = "crashed episodes during learning (6 000 000 steps unless labelled; symmetric log)"

@@ -265,10 +265,7 @@ for (budget, zoom), ax in panels.items():
                  "ratio_mean": sg.mean, "pareto": False}
             )  # fmt: skip
     ax.axvline(search.CRASH_LIMIT, color="tab:purple", ls=":", lw=0.8)
-    ax.set_xscale("symlog", linthresh=1.0)
-    ax.set_xlim(-0.4, 2e4)
-    ax.set_xticks([0, 1, 10, 100, 1000, 10000])
-    ax.set_xticklabels(["0", "1", "10", "10²", "10³", "10⁴"])
+    figures.crash_axis(ax)
     ax.set_xlabel("crashed episodes during learning, per run (symmetric log)")
     steps = f"{budget:,} steps".replace(",", " ")
     if zoom:

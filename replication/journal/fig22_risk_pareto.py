@@ -90,10 +90,7 @@ for ax, key, title in (
                label="journal: σ = 9·10⁻³ ('a low number' of crashes)")  # fmt: skip
     ax.axhline(-journal.PUBLISHED_TOTAL["evolution"], color="tab:purple", ls="--", lw=0.9,
                label="journal: evolutionary ('significantly' more crashes)")  # fmt: skip
-    ax.set_xscale("symlog", linthresh=1)
-    ax.set_xlim(-0.4, 2e4)
-    ax.set_xticks([0, 1, 10, 100, 1000, 10000])
-    ax.set_xticklabels(["0", "1", "10", "10²", "10³", "10⁴"])
+    figures.crash_axis(ax)
     ax.set_yscale("log")
     ax.invert_yaxis()  # less cost, more reward: up
     ax.set_xlabel("crashed episodes per run (mean, 95 % CI)")
