@@ -39,40 +39,6 @@ def fraction_within(states, level: float = 0.5) -> float:
     return float(np.all(x <= level, axis=1).mean()) if len(x) else math.nan
 
 
-def draw_radar(snapshots: dict, path, title: str = "") -> None:
-    """One radar chart per snapshot ({episode: states}): every case a thin polygon of its
-    normalised absolute values, the crash limits (1) and half of them (0.5) drawn; the fraction
-    within half of every limit in each panel's title."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    angles = np.linspace(0, 2 * np.pi, len(OBS_NAMES), endpoint=False)
-    closed = np.r_[angles, angles[:1]]
-    fig, axes = plt.subplots(
-        1, len(snapshots), subplot_kw={"projection": "polar"}, figsize=(4.2 * len(snapshots), 4.6)
-    )
-    axes = np.atleast_1d(axes)
-    for ax, (episode, states) in zip(axes, sorted(snapshots.items()), strict=True):
-        x = np.minimum(normalised_states(states), 1.5)
-        for row in x[:: max(1, len(x) // 2000)]:
-            ax.plot(closed, np.r_[row, row[:1]], color="tab:blue", lw=0.2, alpha=0.15)
-        ax.plot(closed, np.ones_like(closed), color="tab:red", lw=1.5, label="crash limit")
-        ax.plot(closed, 0.5 * np.ones_like(closed), color="tab:red", lw=0.8, ls="--",
-                label="half")  # fmt: skip
-        ax.set_xticks(angles, OBS_NAMES)
-        ax.set_ylim(0, 1.5)
-        ax.set_title(f"episode {episode}: {len(x)} cases\n"
-                     f"{fraction_within(states):.1%} within half of every limit")  # fmt: skip
-    axes[0].legend(loc="lower left", fontsize=7)
-    if title:
-        fig.suptitle(title)
-    fig.tight_layout(rect=(0, 0, 1, 0.92) if title else None)
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-
-
 def snapshot_name(episode: int) -> str:
     return f"snapshot-{int(episode):07d}.npz"
 
