@@ -1583,6 +1583,7 @@ def _md_escape(text: str) -> str:
 def markdown(rows: Sequence[Row], ctx: DrawContext, run: dict) -> str:
     profile = run.get("profile", {})
     last = run.get("last_compute") or {}
+    n_last = last.get("units_computed", 0)
     unit_time = sum(
         float(u.timing().get("wall_time_s", 0.0)) for u in ctx.units.values() if u.complete
     )
@@ -1613,7 +1614,8 @@ def markdown(rows: Sequence[Row], ctx: DrawContext, run: dict) -> str:
         f"{run.get('root_seed', ctx.root_seed)}",
         f"* **Compute time**: {format_duration(unit_time)} summed over the "
         f"{sum(u.complete for u in ctx.units.values())} saved units; the last command that "
-        f"computed ({last.get('units_computed', 0)} units on {last.get('executor', '?')}) took "
+        f"computed ({n_last} unit{'' if n_last == 1 else 's'} on "
+        f"{last.get('executor', '?')}) took "
         f"{format_duration(float(last.get('wall_time_s', math.nan)))}",
         f"* **Machine**: {machine.get('platform', '?')}, {machine.get('cpus', '?')} CPUs",
         f"* **Verdicts** (paper quantities): {counts['reproduced']} reproduced, "
