@@ -127,7 +127,7 @@ def test_the_readme_prices_each_profile_as_the_plan_does(profile, tmp_path):
     work, wall), so a change of the plan or of its rates shows here until the README follows."""
     from pathlib import Path
 
-    from pisrl.experiments import pipeline
+    from pisrl.experiments import figures, pipeline
 
     readme = (Path(__file__).resolve().parent.parent / "README.md").read_text(encoding="utf-8")
     (line,) = [ln for ln in readme.splitlines() if ln.startswith(f"| `{profile}`")]
@@ -135,8 +135,7 @@ def test_the_readme_prices_each_profile_as_the_plan_does(profile, tmp_path):
     plan = pipeline.Plan(replicate.plan_units(replicate.PROFILES[profile], 2012), tmp_path)
     cost = replicate.estimate(plan, list(plan.units), 2)
     mantissa, exp = f"{cost['steps']:.1e}".split("e")
-    sup = str(int(exp)).translate(str.maketrans("0123456789", "⁰¹²³⁴⁵⁶⁷⁸⁹"))
     assert int(units) == cost["units"] == len(plan.units)
-    assert steps == f"{mantissa}·10{sup}"
+    assert steps == f"{mantissa}·10{figures.superscript(int(exp))}"
     assert work == pipeline.format_duration(cost["work_s"])
     assert wall == pipeline.format_duration(cost["wall_s"])

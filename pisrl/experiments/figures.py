@@ -84,11 +84,15 @@ def crash_axis(ax, right: float = 2e4) -> None:
     ax.set_xlim(-0.4, right)
     ticks = [0] + [10**k for k in range(int(np.log10(right)) + 1)]
     ax.set_xticks(ticks)
-    ax.set_xticklabels(["0", "1", "10"] + [f"10{_sup(k)}" for k in range(2, len(ticks) - 1)])
+    ax.set_xticklabels(["0", "1", "10"] + [f"10{superscript(k)}" for k in range(2, len(ticks) - 1)])
 
 
-def _sup(k: int) -> str:
-    return str(k).translate(str.maketrans("0123456789", "⁰¹²³⁴⁵⁶⁷⁸⁹"))
+_SUPERSCRIPT = str.maketrans("-0123456789", "⁻⁰¹²³⁴⁵⁶⁷⁸⁹")
+
+
+def superscript(k: int) -> str:
+    """An integer exponent in superscript digits: -5 → "⁻⁵"."""
+    return str(int(k)).translate(_SUPERSCRIPT)
 
 
 def save_png(fig, path: Path, *, dpi: int = 120) -> Path:

@@ -119,7 +119,6 @@ class Row:
 
 #: A row format: 3 significant digits times a power of ten, as the journal prints its totals.
 SCI = "sci"
-_SUPERSCRIPT = str.maketrans("-0123456789", "⁻⁰¹²³⁴⁵⁶⁷⁸⁹")
 
 
 def _num(x: float, fmt: str) -> str:
@@ -132,7 +131,7 @@ def _num(x: float, fmt: str) -> str:
         mantissa = x / 10.0**exp
         if round(abs(mantissa), 2) >= 10:  # 9.996 rounds up to the next power
             mantissa, exp = mantissa / 10, exp + 1
-        return f"{mantissa:.2f}·10{str(exp).translate(_SUPERSCRIPT)}".replace("-", "−")
+        return f"{mantissa:.2f}·10{figures.superscript(exp)}".replace("-", "−")
     return fmt.format(x).replace(",", " ").replace("-", "−")
 
 
@@ -1121,6 +1120,7 @@ def rows_journal_rest(ctx: DrawContext) -> list[Row]:
             )
             summarize_row(r, [learning_crashes(c) for c in curves[k]])
             lo, hi = first(k), last(k)
+            c_lo, c_hi = crash_rate(k, slice(0, 100)), crash_rate(k, slice(-100, None))
             tol = FIG24_TOLERANCE
             if k == "near_optimal":
                 ok = hi >= lo - tol * abs(lo)
@@ -1139,7 +1139,6 @@ def rows_journal_rest(ctx: DrawContext) -> list[Row]:
             else:
                 # improves: fewer crashed episodes at the end when most episodes crash (their few
                 # uncrashed returns say little), a better uncrashed return when most survive
-                c_lo, c_hi = crash_rate(k, slice(0, 100)), crash_rate(k, slice(-100, None))
                 if max(c_lo, c_hi) >= 0.5:
                     improved = c_hi <= c_lo - 0.01
                 else:
@@ -1149,8 +1148,7 @@ def rows_journal_rest(ctx: DrawContext) -> list[Row]:
             r.reason = (
                 f"mean return without crashed episodes: first 100 {_uncrashed(lo)}, last 100 "
                 f"{_uncrashed(hi)}; crashed episodes: first 100 "
-                f"{100 * crash_rate(k, slice(0, 100)):.1f} %, last 100 "
-                f"{100 * crash_rate(k, slice(-100, None)):.1f} %"
+                f"{100 * c_lo:.1f} %, last 100 {100 * c_hi:.1f} %"
                 + ("" if near is None else f"; near-optimal start's last 100 {near:,.0f}")
                 + (
                     "; rule: improves = 1 point fewer crashed episodes at the end when most crash, "
@@ -1232,15 +1230,12 @@ def _jair_consistency(journal, crash_mean: float | None) -> Row:
 JAIR_MISSING = "the journal's experiment (Figs. 21, 22) has no results in this plan yet"
 
 
-_SUPERSCRIPTS = str.maketrans("-0123456789", "⁻⁰¹²³⁴⁵⁶⁷⁸⁹")
-
-
 def _sigma_text(sigma: float) -> str:
     """9e-05 → "9·10⁻⁵"."""
     if sigma == 0:
         return "0"
     mantissa, exponent = f"{sigma:.0e}".split("e")
-    return f"{mantissa}·10" + str(int(exponent)).translate(_SUPERSCRIPTS)
+    return f"{mantissa}·10" + figures.superscript(int(exponent))
 
 
 def _jair_row(row_id: str, quantity: str, paper: str, paper_value=None, **kw) -> Row:
