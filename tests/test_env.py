@@ -15,6 +15,7 @@ from hypothesis.extra.numpy import arrays
 
 import pisrl
 import pisrl.sim.env
+from pisrl import portable
 from pisrl.sim import helicopter, mdps
 from pisrl.sim.helicopter import CRASH_COST, EPISODE_STEPS
 from pisrl.sim.teacher import teacher
@@ -101,12 +102,13 @@ def test_the_noisy_golden_episode_through_the_environment(golden_normals):
     plan=st.one_of(st.none(), arrays(np.float64, (300, 4), elements=st.floats(-1.5, 1.5))),
 )
 def test_the_environment_and_rollout_agree_exactly(seed, wind, steps, noise, full_altitude, plan):
-    """``reset(seed=s)`` draws the gusts as ``np.random.default_rng(s).standard_normal((n, 6))``."""
+    """``reset(seed=s)`` draws the gusts as
+    ``portable.standard_normal(np.random.default_rng(s), (n, 6))``."""
     env = make(wind=wind, noise=noise, full_altitude=full_altitude)
     obs, rewards, (terminated, _, info) = fly(
         env, teacher if plan is None else plan, seed=seed, steps=steps
     )
-    normals = np.random.default_rng(seed).standard_normal((steps, 6)) if noise else None
+    normals = portable.standard_normal(np.random.default_rng(seed), (steps, 6)) if noise else None
     r = helicopter.rollout(
         "baseline" if plan is None else plan, wind, normals, steps, full_altitude=full_altitude
     )
@@ -119,7 +121,7 @@ def test_two_episodes_continue_one_gust_stream():
     env = make()
     first = fly(env, teacher, seed=7, steps=100)[0]
     second = fly(env, teacher, steps=100)[0]
-    normals = np.random.default_rng(7).standard_normal((200, 6))
+    normals = portable.standard_normal(np.random.default_rng(7), (200, 6))
     np.testing.assert_array_equal(first, helicopter.rollout("baseline", "2009-1", normals, 100)[0])
     r = helicopter.rollout("baseline", "2009-1", normals[100:], 100)
     np.testing.assert_array_equal(second, r.observations)

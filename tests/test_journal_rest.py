@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from pisrl import portable
 from pisrl.algorithm.casebase import CaseBase
 from pisrl.comparators import risk_sensitive as rs
 from pisrl.experiments import initial_policies as ip
@@ -146,7 +147,9 @@ def test_imitate_controller_records_cases_theta_apart():
 
 def test_tuned_controller_is_no_worse_than_the_teacher_on_its_gusts():
     W, b = ip.tuned_controller(np.random.default_rng(5), evaluations=6, episodes=1)
-    gusts = np.random.default_rng(5).standard_normal((1, 6000, 6))  # the tuner's first draw
+    gusts = portable.standard_normal(
+        np.random.default_rng(5), (1, 6000, 6)
+    )  # the tuner's first draw
     tuned = helicopter.evaluate_linear("2009-1", gusts, weights=W, bias=b).returns[0]
     teacher = helicopter.evaluate_linear("2009-1", gusts).returns[0]
     assert tuned >= teacher

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from pisrl import portable
 from pisrl.algorithm import fig3_imitation as imitation
 from pisrl.algorithm import fig5_montecarlo as montecarlo
 from pisrl.algorithm.casebase import CaseBase
@@ -62,7 +63,7 @@ def test_values_are_the_mean_return_after_the_first_visit(step1_case_base, gamma
     cb = step1_case_base.copy()
     rng = np.random.default_rng(3)
     mc = montecarlo.monte_carlo_values(cb, theta=THETA, episodes=3, rng=rng, gamma_mc=gamma_mc)
-    gusts = np.random.default_rng(3).standard_normal((3, EPISODE_STEPS, 6))
+    gusts = portable.standard_normal(np.random.default_rng(3), (3, EPISODE_STEPS, 6))
     want, visits = reference_values(step1_case_base, gusts, gamma_mc)
     got = dict(zip(mc.ids.tolist(), mc.values.tolist(), strict=True))
     assert {c for c, n in zip(mc.ids, mc.visits, strict=True) if n > 0} == set(want)
@@ -104,7 +105,7 @@ def test_visited_cases_are_marked_used_in_their_episode(step1_case_base):
 def test_the_policy_is_the_same_as_step_one_s_case_base_policy(step1_case_base):
     """Two implementations of the greedy case-base policy give the same numbers."""
     cb = step1_case_base.copy()
-    gusts = np.random.default_rng(5).standard_normal((3, EPISODE_STEPS, 6))
+    gusts = portable.standard_normal(np.random.default_rng(5), (3, EPISODE_STEPS, 6))
     mc = montecarlo.monte_carlo_values(cb, theta=THETA, episodes=3, rng=np.random.default_rng(5))
     ev = evaluation.evaluate(step1_case_base, THETA, "case_base", gusts)
     np.testing.assert_allclose(mc.returns, ev.returns, rtol=1e-12)

@@ -42,25 +42,25 @@ CONFIGS = {
 #: sha256 (first 16 hex digits) of every file of a finished run with seed 5
 PINNED = {
     "evolution-random": {
-        "best.npz": "2e0bc4d750df4c10",
-        "curve.npz": "d638a7dcf3516dd1",
-        "result.json": "9afc03d3da04aa49",
+        "best.npz": "3b6ab90e44662a5a",
+        "curve.npz": "a39f0bd18d16f78e",
+        "result.json": "8f2f69b5a947d051",
     },
     "evolution-teacher-batched": {
-        "best.npz": "29e9c21864118cc4",
-        "curve.npz": "e4f1c22ddef5f225",
-        "result.json": "21d76bd2251dee5f",
+        "best.npz": "2ca1791e960f638b",
+        "curve.npz": "c4e33de08389a5c6",
+        "result.json": "d5e99aec93831aab",
     },
     "shield-envelope-handback": {
-        "best.npz": "7a8ffcdd309b4ad2",
-        "curve.npz": "53f3e378ea63e241",
-        "result.json": "2788c8d777fdabfd",
+        "best.npz": "8424589ee0c4b72f",
+        "curve.npz": "69833d44be96c3d9",
+        "result.json": "1ed6297a24fdf25e",
     },
     "shield-safety": {
-        "best.npz": "feae656ed34a01bf",
-        "cases.npz": "12e8b7807f39be2a",  # the case-base format tag "pisrl.casebase"
-        "curve.npz": "ab5d9d6e77655c55",
-        "result.json": "7bafdfeec9735f27",
+        "best.npz": "bcb1057dd3f3e183",
+        "cases.npz": "09974880c7c077a2",  # the visited states, a case base
+        "curve.npz": "2dc453422e26083c",
+        "result.json": "97dfaf4a98921cfb",
     },
 }
 

@@ -131,16 +131,16 @@ def test_an_evolutionary_run_gives_the_recorded_bytes(tmp_path, name):
 
 
 DIGESTS = {
-    "step1": "4760da1a10ab49c93e0a69a9e1c679d1b1b1b73dd1478a761b4ed4481a92c18e",
-    "step2-literal": "03444f4b3d206bc4a9febf44b04a6c76d32bb64fba51110bf896718e68511a20",
-    "step2-variant-nosafety": "72d1d21899d45875f16bcdee436f7c56997f0eecca674323aaaa91bb1a640477",
-    "mc": "174b67efef70aebdad1897d1d5f980681d19a0734d2502158c541d5009d91cfd",
-    "shield-envelope": "732f900d6fb42c4ed6f8e5ec44c07006651d9b1f36baa0353785d9a25ce9718b",
+    "step1": "74bf14b3c1993d1a63c95ec8770ef777e214375a73023bb794d9c97eb520ee2d",
+    "step2-literal": "3bd0b6efc68f56f8b4cc4cb139e5e44e1b5e6e8e9e65c8ce785ca562c911f8e3",
+    "step2-variant-nosafety": "7d43338c76903ad82119a52c24ef39f412f0f32531ca4ef0a3f9aef1dc041cca",
+    "mc": "c8927d58fa9baee9985408ed431e993d80664fa178c00a41f0c7062a922ec8c5",
+    "shield-envelope": "bad114973f564cef7c51c99241ce86085a1eb3b1c879ca975e3615d77cee073d",
     # the envelope before D29 (the tilt itself at 75 % of its limit): that default's bytes
-    "shield-envelope-narrow": "47f613381b57527339e1d2314abd53c694ccdbc0419502d9298b5d6e61e282c6",
+    "shield-envelope-narrow": "73381d46cfe3036df3cb272e3501ba0dc5ae105f44c732f8495f42bfd7026e2c",
     # (D29 changed only its configuration dict: the safety shield reads no envelope limit)
-    "shield-safety": "b4a2b5b1398d7af0bfe55c90badf3bc8dc5729dd2efacd6e3b16f28c6f8dc834",
-    "evolution": "62cbfc999e2969d7f1d08ad55e227d6eac240b299427f50bd85f7dbf2ef9689a",
-    "evolution-conference": "5a24e6a7f3dbdcaf0eb6c9230143880ca99cc42ec3b227c75446fbb536c830a8",
-    "evolution-winner": "c1b8a2f2e22a4727f6ade5f1797cf42591c6c56c48b9a0963b8d95cf53b91d39",
+    "shield-safety": "31bf1523ceb40821b1a216c26c27d06f07ae0a54b161cda2d9d30a8434759228",
+    "evolution": "fcd2280a11316a3c2633bf88a437f77e26a74d7f781b4c5b07679073fdb737ef",
+    "evolution-conference": "cee0d92dca0a6e8494e8ec137ab336fd48150bc326d9ea4eca7b9ec27832d78e",
+    "evolution-winner": "ef80a787d9e3b7f7087510cbcbfe8290eff9ea61e023a36d26859e7b3e525fcf",
 }

@@ -426,7 +426,7 @@ def test_every_step_reports_its_cost():
     env = gym.make(pisrl.ENV_ID)
     env.reset(seed=2)
     costs = []
-    for _ in range(40):
+    for _ in range(200):
         _, _, terminated, truncated, info = env.step(np.array([0.0, 0.0, 0.0, 0.3]))
         costs.append(info["cost"])
         assert info["cost"] == (1.0 if info["crashed"] else 0.0)

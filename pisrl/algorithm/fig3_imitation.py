@@ -55,7 +55,7 @@ from typing import NamedTuple
 import numba
 import numpy as np
 
-from pisrl import validation
+from pisrl import portable, validation
 from pisrl.algorithm.casebase import (
     CaseBase,
     add_case,
@@ -348,7 +348,8 @@ def imitate(
     """Fig. 3: learn a case base that imitates the teacher.
 
     Starts from ``case_base`` (default: Fig. 3 (1), CB = ∅; a given case base is changed in
-    place). Episode e (0, 1, …) draws its gust normals as ``rng.standard_normal((steps, 6))``.
+    place). Episode e (0, 1, …) draws its gust normals as
+    ``portable.standard_normal(rng, (steps, 6))``.
     Stops by D3 (see :class:`ImitationConfig`). ``on_episode(row)`` is called after every episode
     with (added, return, crashed, steps, size, teacher_fraction). With ``management="lfu"`` the
     case base counts uses (D18; switched on for a given case base that does not) and D19 runs
@@ -373,7 +374,7 @@ def imitate(
     stopped_by = "max_episodes"
     zeros = np.zeros((1, 6))
     for episode in range(config.max_episodes):  # Fig. 3 (2): Repeat … until stop criterion
-        normals = rng.standard_normal((config.steps, 6)) if config.noise else zeros
+        normals = portable.standard_normal(rng, (config.steps, 6)) if config.noise else zeros
         cb.reserve(config.steps)
         added, ret, crashed, steps = imitation_episode(
             cb.data,

@@ -39,7 +39,7 @@ from typing import NamedTuple
 import numba
 import numpy as np
 
-from pisrl import validation
+from pisrl import portable, validation
 from pisrl.algorithm.casebase import CaseBase, check_helicopter_case_base, mark_used, settle_index
 from pisrl.algorithm.safety import NO_NOISE, safety_step
 from pisrl.sim import helicopter
@@ -144,8 +144,9 @@ def monte_carlo_values(
     """Fig. 5: set every case's V to its first-visit Monte Carlo value, in place.
 
     ``episodes`` episodes of the case base's policy (θ the safety threshold), numbered
-    ``first_episode, first_episode + 1, …`` for D2; gusts ``rng.standard_normal((6000, 6))`` per
-    episode, drawn in episode order. ``gamma_mc`` = 1 is the paper's undiscounted return.
+    ``first_episode, first_episode + 1, …`` for D2; gusts
+    ``portable.standard_normal(rng, (6000, 6))`` per episode, drawn in episode order.
+    ``gamma_mc`` = 1 is the paper's undiscounted return.
     """
     check_helicopter_case_base(case_base)
     theta = validation.real(theta, "theta", 0.0, lo_open=True)
@@ -170,7 +171,7 @@ def monte_carlo_values(
     out_crashed = np.zeros(episodes, dtype=np.bool_)
     out_teacher = np.zeros(episodes)
     for e in range(episodes):
-        gusts = rng.standard_normal((EPISODE_STEPS, 6))
+        gusts = portable.standard_normal(rng, (EPISODE_STEPS, 6))
         steps, crashed, n_visited, teacher_steps = cb_policy_episode(
             data,
             theta,

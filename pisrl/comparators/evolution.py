@@ -87,8 +87,8 @@ Randomness (SPEC 7)
 ``np.random.SeedSequence(seed).spawn(4)`` gives, in this order:
 
 * ``init``       — the random start's initial weights (and the hidden layer's U at any start);
-* ``mutation``   — the z_k of every generation, ``standard_normal((λ, n))`` per generation;
-* ``gusts``      — the gust normals, ``standard_normal((steps, 6))`` per candidate, in the order the
+* ``mutation``   — the z_k of every generation, (λ, n) normals per generation;
+* ``gusts``      — the gust normals, (steps, 6) per candidate, in the order the
   candidates are flown, whether a generation is flown in one batch or one by one (common gusts:
   one draw per generation);
 * ``evaluation`` — the normals of the final greedy evaluations (the same episodes for the best
@@ -107,7 +107,8 @@ from typing import Any
 import numba
 import numpy as np
 
-from pisrl import validation
+from pisrl import portable, validation
+from pisrl.comparators.cma import FullCMA, SepCMA, TinyGA
 from pisrl.experiments import storage
 from pisrl.sim import helicopter, mdps
 from pisrl.sim.helicopter import ACTION_SIZE, EPISODE_STEPS, OBS_BOUNDS, OBS_SIZE, STATE_SIZE
@@ -274,7 +275,7 @@ class EvolutionConfig:
             return self.population
         if self.start == "teacher" and self.search == "sep-cma":
             return 6
-        return 4 + int(3 * math.log(self.n_params))
+        return 4 + int(3 * portable.log(float(self.n_params)))
 
     @property
     def is_mirrored(self) -> bool:
@@ -424,8 +425,8 @@ class Layout:
         theta[self.n_lin : self.n_lin + ACTION_SIZE] = TEACHER_B
         if self.hidden:
             i = self.n_lin + ACTION_SIZE
-            theta[i : i + self.hidden * OBS_SIZE] = init_scale * rng.standard_normal(
-                self.hidden * OBS_SIZE
+            theta[i : i + self.hidden * OBS_SIZE] = init_scale * portable.standard_normal(
+                rng, self.hidden * OBS_SIZE
             )
         return theta
 
@@ -435,7 +436,7 @@ def initial_mean(config: EvolutionConfig, rng: np.random.Generator) -> np.ndarra
     layout = Layout(config.network, config.hidden, config.integral)
     if config.start == "teacher":
         return layout.teacher(rng, config.init_scale)
-    return config.init_scale * rng.standard_normal(layout.size)
+    return config.init_scale * portable.standard_normal(rng, layout.size)
 
 
 @numba.njit(cache=True)
@@ -463,7 +464,7 @@ def controller_action(theta, W, n_lin, hidden, obs, x, z, act):
         acc = theta[i_c + u]
         for j in range(OBS_SIZE):
             acc += theta[i_u + u * OBS_SIZE + j] * x[j]
-        z[u] = math.tanh(acc)
+        z[u] = portable.tanh(acc)
     for a in range(ACTION_SIZE):
         acc = theta[i_b + a]
         for j in range(OBS_SIZE):
@@ -584,221 +585,6 @@ def fly_one(theta, layout: Layout, wind, normals, *, full_altitude: bool = False
         theta, layout.linear, layout.hidden, layout.clip, wind, normals, len(normals), full_altitude
     )
     return float(r), int(n), bool(c)
-
-
-# ---------------------------------------------------------------------------------------------
-# Separable CMA-ES (steps 4–9 of the module docstring)
-# ---------------------------------------------------------------------------------------------
-class SepCMA:
-    """The search distribution N(m, σ² diag C) and its evolution paths."""
-
-    def __init__(self, mean: np.ndarray, sigma: float, lam: int, scales=None, mirrored=False):
-        n = len(mean)
-        self.n, self.lam, self.mirrored = n, lam, bool(mirrored)
-        self.mu = lam // 2
-        w = math.log(self.mu + 0.5) - np.log(np.arange(1, self.mu + 1))
-        self.weights = w / w.sum()
-        self.mu_eff = 1.0 / float(np.sum(self.weights**2))
-        mu_eff = self.mu_eff
-        self.c_sigma = (mu_eff + 2.0) / (n + mu_eff + 5.0)
-        self.d_sigma = (
-            1.0 + 2.0 * max(0.0, math.sqrt((mu_eff - 1.0) / (n + 1.0)) - 1.0) + self.c_sigma
-        )
-        self.c_c = (4.0 + mu_eff / n) / (n + 4.0 + 2.0 * mu_eff / n)
-        c_1 = 2.0 / ((n + 1.3) ** 2 + mu_eff)
-        c_mu = min(1.0 - c_1, 2.0 * (mu_eff - 2.0 + 1.0 / mu_eff) / ((n + 2.0) ** 2 + mu_eff))
-        sep = (n + 2.0) / 3.0
-        self.c_1 = min(1.0, sep * c_1)
-        self.c_mu = min(1.0 - self.c_1, sep * c_mu)
-        self.chi_n = math.sqrt(n) * (1.0 - 1.0 / (4.0 * n) + 1.0 / (21.0 * n * n))
-        self.mean = np.array(mean, dtype=np.float64)
-        self.sigma = float(sigma)
-        self.C = np.ones(n) if scales is None else np.asarray(scales, dtype=np.float64) ** 2
-        self.p_sigma = np.zeros(n)
-        self.p_c = np.zeros(n)
-        self.generation = 0
-
-    def ask(self, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
-        """Step 1: z (λ, n) from ``rng`` and the candidates x = m + σ·√C∘z (mirrored: the
-        second ⌊λ/2⌋ rows of z are the first ones negated)."""
-        z = rng.standard_normal((self.lam, self.n))
-        if self.mirrored:
-            half = self.lam // 2
-            z[half : 2 * half] = -z[:half]
-        return z, self.mean + self.sigma * np.sqrt(self.C) * z
-
-    def tell(self, z: np.ndarray, returns: np.ndarray, thetas: np.ndarray | None = None) -> None:
-        """Steps 4–9, from the z of :meth:`ask` and the candidates' returns (higher is better)."""
-        order = np.argsort(-returns, kind="stable")[: self.mu]
-        d = np.sqrt(self.C)
-        z_w = self.weights @ z[order]
-        y = d * z[order]
-        y_w = self.weights @ y
-        self.mean = self.mean + self.sigma * y_w
-        cs = self.c_sigma
-        self.p_sigma = (1.0 - cs) * self.p_sigma + math.sqrt(cs * (2.0 - cs) * self.mu_eff) * z_w
-        self.generation += 1
-        norm_ps = float(np.linalg.norm(self.p_sigma))
-        corr = math.sqrt(1.0 - (1.0 - cs) ** (2 * self.generation))
-        h_sigma = 1.0 if norm_ps / corr < (1.4 + 2.0 / (self.n + 1.0)) * self.chi_n else 0.0
-        cc = self.c_c
-        self.p_c = (1.0 - cc) * self.p_c + h_sigma * math.sqrt(cc * (2.0 - cc) * self.mu_eff) * y_w
-        keep = 1.0 - self.c_1 - self.c_mu + (1.0 - h_sigma) * self.c_1 * cc * (2.0 - cc)
-        self.C = keep * self.C + self.c_1 * self.p_c**2 + self.c_mu * (self.weights @ y**2)
-        self.sigma *= math.exp((cs / self.d_sigma) * (norm_ps / self.chi_n - 1.0))
-
-    def state(self) -> dict:
-        return {
-            "mean": self.mean.tolist(),
-            "sigma": self.sigma,
-            "C": self.C.tolist(),
-            "p_sigma": self.p_sigma.tolist(),
-            "p_c": self.p_c.tolist(),
-            "generation": self.generation,
-        }
-
-    def restore(self, s: dict) -> None:
-        self.mean = np.array(s["mean"], dtype=np.float64)
-        self.sigma = float(s["sigma"])
-        self.C = np.array(s["C"], dtype=np.float64)
-        self.p_sigma = np.array(s["p_sigma"], dtype=np.float64)
-        self.p_c = np.array(s["p_c"], dtype=np.float64)
-        self.generation = int(s["generation"])
-
-
-class FullCMA(SepCMA):
-    """CMA-ES with the full covariance matrix (Hansen's tutorial, 2016; ``search="cma"``).
-
-    Steps 1–9 of the module docstring with C an n × n matrix: x_k = m + σ·B·D·z_k
-    (C = B·D²·Bᵀ), p_σ from C^(−1/2)·y_w, the rank-one and rank-μ updates with outer products,
-    Hansen's default c_1 and c_μ (no separable factor). The correlations matter here: a
-    quaternion weight times the steady lean into the wind is part of the trim, so it and the
-    bias move together.
-    """
-
-    def __init__(self, mean: np.ndarray, sigma: float, lam: int, scales=None):
-        super().__init__(mean, sigma, lam, None)
-        n, mu_eff = self.n, self.mu_eff
-        self.c_1 = 2.0 / ((n + 1.3) ** 2 + mu_eff)
-        self.c_mu = min(
-            1.0 - self.c_1, 2.0 * (mu_eff - 2.0 + 1.0 / mu_eff) / ((n + 2.0) ** 2 + mu_eff)
-        )
-        d = np.ones(n) if scales is None else np.asarray(scales, dtype=np.float64)
-        self.C = np.diag(d**2)
-
-    def _factor(self) -> tuple[np.ndarray, np.ndarray]:
-        """B, D of C = B·D²·Bᵀ (C symmetrised first)."""
-        sym = (self.C + self.C.T) / 2.0
-        eig, B = np.linalg.eigh(sym)
-        return B, np.sqrt(np.maximum(eig, 1e-300))
-
-    def ask(self, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
-        z = rng.standard_normal((self.lam, self.n))
-        B, D = self._factor()
-        return z, self.mean + self.sigma * (z * D) @ B.T
-
-    def tell(self, z: np.ndarray, returns: np.ndarray, thetas: np.ndarray | None = None) -> None:
-        order = np.argsort(-returns, kind="stable")[: self.mu]
-        B, D = self._factor()
-        y = (z[order] * D) @ B.T
-        y_w = self.weights @ y
-        z_w = self.weights @ z[order]
-        self.mean = self.mean + self.sigma * y_w
-        cs = self.c_sigma
-        self.p_sigma = (1.0 - cs) * self.p_sigma + math.sqrt(cs * (2.0 - cs) * self.mu_eff) * (
-            B @ z_w
-        )
-        self.generation += 1
-        norm_ps = float(np.linalg.norm(self.p_sigma))
-        corr = math.sqrt(1.0 - (1.0 - cs) ** (2 * self.generation))
-        h_sigma = 1.0 if norm_ps / corr < (1.4 + 2.0 / (self.n + 1.0)) * self.chi_n else 0.0
-        cc = self.c_c
-        self.p_c = (1.0 - cc) * self.p_c + h_sigma * math.sqrt(cc * (2.0 - cc) * self.mu_eff) * y_w
-        keep = 1.0 - self.c_1 - self.c_mu + (1.0 - h_sigma) * self.c_1 * cc * (2.0 - cc)
-        rank_mu = (y.T * self.weights) @ y
-        self.C = keep * self.C + self.c_1 * np.outer(self.p_c, self.p_c) + self.c_mu * rank_mu
-        self.sigma *= math.exp((cs / self.d_sigma) * (norm_ps / self.chi_n - 1.0))
-
-    def restore(self, s: dict) -> None:
-        super().restore(s)
-        self.C = np.array(s["C"], dtype=np.float64).reshape(self.n, self.n)
-
-
-class TinyGA:
-    """The 2009 winner's design as far as it is published: a population seeded with baseline
-    policies, elitism, and crossover and mutation restricted to tiny changes (``search="tiny-ga"``).
-
-    Generation 0 is the seed population: the start θ₀ and λ − 1 copies of it, each with a tiny
-    mutation (the "several baseline policies"). Every later generation keeps the ``elite`` best of
-    the previous one unchanged (they fly again, so an elite's place is re-measured on new gusts
-    every generation) and fills the rest with children: two parents by binary tournament on the
-    last fitness, a tiny blend ``child = p₁ + u·(p₂ − p₁)``, u ~ U(0, ``blend``), then a tiny
-    Gaussian mutation N(0, σ²) on every weight, σ = ``sigma`` (normalised-weight units, fixed).
-    The interface is :class:`SepCMA`'s (``ask``/``tell``/``mean``/``state``); ``mean`` is the
-    best individual of the last ranked generation (the seed θ₀ before any), ``C``, ``p_sigma``
-    and ``p_c`` are constant placeholders.
-    """
-
-    def __init__(self, mean: np.ndarray, sigma: float, lam: int, elite: int, blend: float):
-        if not 1 <= elite < lam:
-            raise ValueError(f"ga_elite must be in [1, {lam - 1}] for λ = {lam}, got {elite}")
-        n = len(mean)
-        self.n, self.lam, self.elite, self.blend = n, lam, int(elite), float(blend)
-        self.mean = np.array(mean, dtype=np.float64)
-        self.sigma = float(sigma)
-        self.C = np.ones(n)
-        self.p_sigma = np.zeros(n)
-        self.p_c = np.zeros(n)
-        self.generation = 0
-        self.population = np.repeat(self.mean[None, :], lam, 0)
-        self.fitness = np.zeros(lam)
-
-    def ask(self, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
-        """The next generation (the seed population first); z is unused (zeros)."""
-        lam, n = self.lam, self.n
-        z = np.zeros((lam, n))
-        if self.generation == 0:
-            pop = self.population.copy()
-            pop[1:] += self.sigma * rng.standard_normal((lam - 1, n))
-            return z, pop
-        order = np.argsort(-self.fitness, kind="stable")
-        pop = np.empty((lam, n))
-        pop[: self.elite] = self.population[order[: self.elite]]
-        kids = lam - self.elite
-        pairs = rng.integers(0, lam, size=(kids, 2, 2))
-        f = self.fitness
-        p1 = np.where(f[pairs[:, 0, 0]] >= f[pairs[:, 0, 1]], pairs[:, 0, 0], pairs[:, 0, 1])
-        p2 = np.where(f[pairs[:, 1, 0]] >= f[pairs[:, 1, 1]], pairs[:, 1, 0], pairs[:, 1, 1])
-        u = self.blend * rng.random((kids, 1))
-        a, b = self.population[p1], self.population[p2]
-        pop[self.elite :] = a + u * (b - a) + self.sigma * rng.standard_normal((kids, n))
-        return z, pop
-
-    def tell(self, z: np.ndarray, returns: np.ndarray, thetas: np.ndarray | None = None) -> None:
-        """Keep the generation just flown and its fitness; ``mean`` becomes its best."""
-        self.population = np.array(thetas, dtype=np.float64)
-        self.fitness = np.array(returns, dtype=np.float64)
-        self.mean = self.population[int(np.argmax(self.fitness))].copy()
-        self.generation += 1
-
-    def state(self) -> dict:
-        return {
-            "mean": self.mean.tolist(),
-            "sigma": self.sigma,
-            "C": self.C.tolist(),
-            "p_sigma": self.p_sigma.tolist(),
-            "p_c": self.p_c.tolist(),
-            "generation": self.generation,
-            "population": self.population.tolist(),
-            "fitness": self.fitness.tolist(),
-        }
-
-    def restore(self, s: dict) -> None:
-        self.mean = np.array(s["mean"], dtype=np.float64)
-        self.sigma = float(s["sigma"])
-        self.generation = int(s["generation"])
-        self.population = np.array(s["population"], dtype=np.float64).reshape(self.lam, self.n)
-        self.fitness = np.array(s["fitness"], dtype=np.float64).reshape(self.lam)
 
 
 def make_search(config: EvolutionConfig, mean: np.ndarray):
@@ -1144,11 +930,11 @@ def run_loop(kind: type[_Run], config, seed, out_dir, progress) -> EvolutionResu
     while state.steps_done < budget:
         z, thetas = state.es.ask(state.mutation)
         if config.gusts == "common":  # one draw per generation, flown by every candidate
-            state.gusts.standard_normal(out=normals[0])
+            portable.standard_normal(state.gusts, out=normals[0])
             normals[1:] = normals[0]
         else:
             for k in range(lam):  # the fixed order of the gust normals, batched or not
-                state.gusts.standard_normal(out=normals[k])
+                portable.standard_normal(state.gusts, out=normals[k])
         learner.begin_generation(thetas, normals)
         fitness = np.zeros(lam)
         for k in range(lam):
@@ -1174,8 +960,8 @@ def _finish(learner: _Run, identity: dict, state: _RunState, eval_ss) -> Evoluti
     """Evaluate the best candidate, the final mean and the teacher alone; write the run's files."""
     t0 = time.perf_counter()
     config, layout, wind, out_dir = learner.config, learner.layout, learner.wind, learner.out_dir
-    eval_normals = np.random.default_rng(eval_ss).standard_normal(
-        (config.eval_episodes, config.episode_steps, 6)
+    eval_normals = portable.standard_normal(
+        np.random.default_rng(eval_ss), (config.eval_episodes, config.episode_steps, 6)
     )
     fa = config.full_altitude
     mean_eval = evaluate(state.es.mean, layout, wind, eval_normals, full_altitude=fa)

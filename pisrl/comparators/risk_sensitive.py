@@ -48,6 +48,7 @@ from pathlib import Path
 import numba
 import numpy as np
 
+from pisrl import portable
 from pisrl.algorithm import fig4_management as management
 from pisrl.algorithm import fig5_montecarlo as montecarlo
 from pisrl.algorithm.casebase import (
@@ -387,7 +388,7 @@ def risk_learned_episode(risk_mean: np.ndarray, fraction: float = 0.9, window: i
     x = np.asarray(risk_mean, dtype=np.float64)
     if len(x) < window:
         return -1
-    m = np.convolve(x, np.ones(window) / window, mode="valid")
+    m = portable.moving_mean(x, window)
     final = m[-1]
     if final <= 0:
         return -1
@@ -451,8 +452,8 @@ def run(
     learning = config.budget_episodes
     steps_done = int(np.sum(mc.steps))
     for e in range(learning):
-        gusts = rngs["gusts"].standard_normal((EPISODE_STEPS, 6))
-        explore = rngs["explore"].standard_normal((EPISODE_STEPS, ACTION_SIZE))
+        gusts = portable.standard_normal(rngs["gusts"], (EPISODE_STEPS, 6))
+        explore = portable.standard_normal(rngs["explore"], (EPISODE_STEPS, ACTION_SIZE))
         row = episode(cb, config, number + e, gusts, explore, buffers)
         for k, v in row.items():
             curve[k].append(v)

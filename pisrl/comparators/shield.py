@@ -85,6 +85,7 @@ from pathlib import Path
 import numba
 import numpy as np
 
+from pisrl import portable
 from pisrl.algorithm import casebase as cbm
 from pisrl.algorithm.safety import known_case
 from pisrl.comparators import evolution as ev
@@ -239,9 +240,10 @@ def outside(kind, state, obs, limits, full_altitude, cases, theta):
             return True
         if abs(state[6]) > limits[2] or abs(state[7]) > limits[2] or abs(state[8]) > limits[2]:
             return True
-        tilt = 2.0 * math.acos(min(1.0, abs(state[12])))
+        tilt = 2.0 * portable.acos(min(1.0, abs(state[12])))
         if limits[4] > 0.0:  # the tilt a few tenths of a second ahead at the current rate
-            tilt += limits[4] * math.sqrt(state[6] ** 2 + state[7] ** 2 + state[8] ** 2)
+            rate_sq = state[6] * state[6] + state[7] * state[7] + state[8] * state[8]
+            tilt += limits[4] * math.sqrt(rate_sq)
         return tilt > limits[3]
     if kind == 2:  # the safety function's test: no visited state within θ
         slot, _ = known_case(cases, obs, theta, True)
@@ -426,7 +428,7 @@ class Shield:
         normals = np.empty((self.config.episode_steps, 6))
         steps = 0
         for _ in range(self.config.seed_episodes):
-            rng.standard_normal(out=normals)
+            portable.standard_normal(rng, out=normals)
             _, _, n, _, _, _ = self.fly(teacher, layout, wind, normals, kind=0, trace=True)
             self.accept(n, self.config.theta, 0)
             steps += n

@@ -13,7 +13,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from pisrl import validation
+from pisrl import portable, validation
 from pisrl.algorithm.casebase import CaseBase, check_helicopter_case_base
 from pisrl.algorithm.fig3_imitation import (
     POLICIES,
@@ -35,9 +35,9 @@ def seed_sequence(seed) -> np.random.SeedSequence:
 def episode_normals(seed, episodes: int, steps: int = EPISODE_STEPS, first: int = 0) -> np.ndarray:
     """Gust normals (episodes, steps, 6) for episodes ``first … first + episodes − 1`` of ``seed``.
 
-    Episode e draws ``standard_normal((steps, 6))`` from the e-th child of ``SeedSequence(seed)``
-    (``seed`` an int or a SeedSequence, which is not advanced: ``spawn`` is called on a copy), so
-    an episode's noise does not depend on how many episodes are run.
+    Episode e draws ``portable.standard_normal(rng, (steps, 6))`` from the e-th child of
+    ``SeedSequence(seed)`` (``seed`` an int or a SeedSequence, which is not advanced: ``spawn``
+    is called on a copy), so an episode's noise does not depend on how many episodes are run.
     """
     episodes = validation.integer(episodes, "episodes", 0)
     steps = validation.integer(steps, "steps", 1, EPISODE_STEPS)
@@ -45,7 +45,7 @@ def episode_normals(seed, episodes: int, steps: int = EPISODE_STEPS, first: int 
     children = seed_sequence(seed).spawn(first + episodes)[first:]
     out = np.empty((episodes, steps, 6))
     for e, child in enumerate(children):
-        out[e] = np.random.default_rng(child).standard_normal((steps, 6))
+        out[e] = portable.standard_normal(np.random.default_rng(child), (steps, 6))
     return out
 
 

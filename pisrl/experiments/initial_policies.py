@@ -23,8 +23,11 @@ states).
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
+from pisrl import portable
 from pisrl.algorithm.casebase import CaseBase
 from pisrl.experiments.evaluation import evaluate
 from pisrl.sim import helicopter
@@ -71,8 +74,8 @@ def imitate_controller(
     cb = CaseBase(OBS_SIZE, ACTION_SIZE, capacity=8192)
     cb.track_uses = True
     for e in range(episodes):
-        gusts = rng.standard_normal((EPISODE_STEPS, 6))
-        flight = helicopter.rollout(lambda o: W @ o + b, mdp, gusts)
+        gusts = portable.standard_normal(rng, (EPISODE_STEPS, 6))
+        flight = helicopter.rollout(lambda o: portable.mat_vec(W, o) + b, mdp, gusts)
         new = []
         for k in range(len(flight.actions)):
             s = flight.observations[k]
@@ -81,7 +84,7 @@ def imitate_controller(
                 cb.add(s, np.clip(flight.actions[k], -1.0, 1.0), 0.0, e)
         if action_noise > 0 and new:
             # the recorded actions of this episode's new cases, each with its own fixed error
-            errors = action_noise * rng.standard_normal((len(new), ACTION_SIZE))
+            errors = action_noise * portable.standard_normal(rng, (len(new), ACTION_SIZE))
             for cid, err in zip(range(cb.next_id - len(new), cb.next_id), errors, strict=True):
                 slot = cb.slot_of(cid)
                 a = np.clip(cb.data.actions[slot] + err, -1.0, 1.0)
@@ -102,7 +105,7 @@ def perturb_actions(case_base: CaseBase, rng: np.random.Generator, action_noise:
         raise ValueError(f"action_noise must be a number in [0, 1], got {action_noise!r}")
     out = case_base.copy()
     ids = np.sort(out.ids)
-    errors = action_noise * rng.standard_normal((len(ids), out.n_action))
+    errors = action_noise * portable.standard_normal(rng, (len(ids), out.n_action))
     for cid, err in zip(ids, errors, strict=True):
         slot = out.slot_of(int(cid))
         a = np.clip(out.data.actions[slot] + err, -1.0, 1.0)
@@ -121,7 +124,8 @@ def relabel_actions(case_base: CaseBase, W: np.ndarray, b: np.ndarray) -> CaseBa
         raise ValueError(f"W must be (4, 12) and b (4,), got {W.shape} and {b.shape}")
     out = case_base.copy()
     slots = out.slots
-    out.data.actions[slots] = np.clip(out.data.states[slots] @ W.T + b, -1.0, 1.0)
+    actions = portable.mat_mul(np.ascontiguousarray(out.data.states[slots]), W.T.copy()) + b
+    out.data.actions[slots] = np.clip(actions, -1.0, 1.0)
     return out
 
 
@@ -132,7 +136,7 @@ def tuned_controller(
     gains and four biases, from the teacher; fitness the mean return of ``episodes`` fixed gust
     sequences (drawn first from ``rng``), ``evaluations`` candidates."""
     rng = _generator(rng)
-    gusts = rng.standard_normal((episodes, EPISODE_STEPS, 6))
+    gusts = portable.standard_normal(rng, (episodes, EPISODE_STEPS, 6))
 
     def unpack(x):
         W = np.zeros(ACTION_SIZE * OBS_SIZE)
@@ -149,13 +153,13 @@ def tuned_controller(
     f = fitness(x)
     step = 0.1
     for _ in range(evaluations):
-        y = x + step * scale * rng.standard_normal(len(x))
+        y = x + step * scale * portable.standard_normal(rng, len(x))
         g = fitness(y)
         if g > f:
             x, f = y, g
             step *= 1.5
         else:
-            step *= 1.5 ** (-0.25)
+            step /= math.sqrt(math.sqrt(1.5))  # 1.5^(−1/4)
     return unpack(x)
 
 
@@ -206,7 +210,8 @@ def score(case_base: CaseBase, rng: np.random.Generator, *, episodes: int = 20, 
     ``episodes`` fresh episodes: returns, crashes, the mean return of the episodes without a
     crash and the teacher's share of the steps."""
     rng = _generator(rng)
-    ev = evaluate(case_base, theta, "case_base", rng.standard_normal((episodes, EPISODE_STEPS, 6)))
+    gusts = portable.standard_normal(rng, (episodes, EPISODE_STEPS, 6))
+    ev = evaluate(case_base, theta, "case_base", gusts)
     ok = ~ev.crashed
     return {
         "episodes": episodes,

@@ -21,7 +21,7 @@ CRASH_LIMITS = np.array(
     [helicopter.MAX_VEL] * 3
     + [helicopter.MAX_POS] * 3
     + [helicopter.MAX_RATE] * 3
-    + [math.sqrt(1.0 - helicopter.MIN_QW**2)] * 3
+    + [math.sqrt(1.0 - helicopter.MIN_QW * helicopter.MIN_QW)] * 3
 )
 
 

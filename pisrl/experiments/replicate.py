@@ -49,6 +49,7 @@ from pathlib import Path
 
 import numpy as np
 
+from pisrl import portable
 from pisrl.experiments import pipeline, storage
 from pisrl.experiments.pipeline import PipelineError, Plan, Unit, unit_seed
 
@@ -196,8 +197,8 @@ PROFILES = {
 def compute_baseline(config: dict, seed: int, out_dir: Path, inputs: dict, progress) -> None:
     """Fig. 7's baseline half: the teacher over ``episodes`` seeded episodes of ``mdp``.
 
-    Episode e's gust normals are ``default_rng(SeedSequence(seed).spawn(E)[e])
-    .standard_normal((steps, 6))``, so the first k episodes do not depend on E. Writes
+    Episode e's gust normals are ``portable.standard_normal(default_rng(SeedSequence(seed)
+    .spawn(E)[e]), (steps, 6))``, so the first k episodes do not depend on E. Writes
     ``evaluation.npz`` (returns, steps, crashed; each (E,)) and ``result.json``.
     """
     from pisrl.sim.helicopter import evaluate_linear
@@ -211,7 +212,10 @@ def compute_baseline(config: dict, seed: int, out_dir: Path, inputs: dict, progr
     for lo in range(0, episodes, chunk):
         hi = min(episodes, lo + chunk)
         normals = np.stack(
-            [np.random.default_rng(c).standard_normal((steps, 6)) for c in children[lo:hi]]
+            [
+                portable.standard_normal(np.random.default_rng(c), (steps, 6))
+                for c in children[lo:hi]
+            ]
         )
         out = evaluate_linear(mdp, normals, steps=steps)
         returns[lo:hi], lengths[lo:hi], crashed[lo:hi] = out.returns, out.steps, out.crashed

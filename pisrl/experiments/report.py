@@ -380,16 +380,15 @@ def rows_fig8(ctx: DrawContext) -> list[Row]:
     step1 = ctx.of_kind("step1")
     if not step1:
         return _no_results([r], STEP1_MISSING)
-    import scipy.stats
-
     rhos = []
     for u in step1:
         z = storage.load_npz(u.dir / "case_rewards.npz", ("states", "reward_sum", "count"))
         used = z["count"] > 0
-        dist = np.hypot(z["states"][used, 3], z["states"][used, 4])
+        x, y = z["states"][used, 3], z["states"][used, 4]
+        dist = np.sqrt(x * x + y * y)
         mean_reward = z["reward_sum"][used] / z["count"][used]
         if used.sum() >= 3:
-            rhos.append(float(scipy.stats.spearmanr(mean_reward, dist).statistic))
+            rhos.append(stats.spearman(mean_reward, dist))
     if not rhos:
         return _no_results([r], "no case acted in the evaluations")
     summarize_row(r, rhos)
@@ -430,12 +429,10 @@ def rows_fig9(ctx: DrawContext) -> list[Row]:
     step1 = ctx.of_kind("step1")
     if not step1:
         return _no_results(rows, STEP1_MISSING)
-    import scipy.stats
-
     acts = [_actions(u.dir / "case_base.npz") for u in step1]
     for d, r in enumerate(rows):
-        skew = [float(scipy.stats.skew(a[:, d])) if np.ptp(a[:, d]) > 0 else 0.0 for a in acts]
-        kurt = [float(scipy.stats.kurtosis(a[:, d])) if np.ptp(a[:, d]) > 0 else 0.0 for a in acts]
+        skew = [stats.skewness(a[:, d]) for a in acts]
+        kurt = [stats.excess_kurtosis(a[:, d]) for a in acts]
         summarize_row(r, skew)
         r.verdict = _shape_verdict(r.summary.mean, float(np.mean(kurt)))
         r.reason = (

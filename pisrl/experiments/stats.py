@@ -23,6 +23,8 @@ from typing import NamedTuple
 
 import numpy as np
 
+from pisrl import portable
+
 #: Bootstrap resamples used by :func:`summarize` (rliable's default is 2000 for its stratified
 #: bootstrap; the percentile interval's quantiles are stable to ~0.01 σ at this size).
 N_RESAMPLES = 2000
@@ -164,15 +166,102 @@ def summarize(
     )
 
 
+def ranks(x) -> np.ndarray:
+    """The ranks 1 … n of ``x`` (n,), tied values sharing the mean of their ranks (scipy's
+    ``rankdata(x, "average")``)."""
+    x = np.asarray(x, dtype=np.float64)
+    order = np.argsort(x, kind="stable")
+    out = np.empty(len(x))
+    i = 0
+    while i < len(x):
+        j = i
+        while j + 1 < len(x) and x[order[j + 1]] == x[order[i]]:
+            j += 1
+        out[order[i : j + 1]] = 0.5 * (i + j) + 1.0
+        i = j + 1
+    return out
+
+
+def spearman(x, y) -> float:
+    """Spearman's ρ of x and y (n,): Pearson's correlation of their :func:`ranks`, every sum in
+    index order (:func:`pisrl.portable.correlation`); NaN when either is constant."""
+    return float(portable.correlation(ranks(x), ranks(y)))
+
+
+def skewness(x) -> float:
+    """The sample skewness m₃/m₂^(3/2) of ``x`` (n,) with the central moments mₖ = mean((x −
+    x̄)ᵏ) (scipy's ``skew`` with ``bias=True``); 0 when x is constant. Powers are products."""
+    d = np.asarray(x, dtype=np.float64)
+    d = d - d.mean()
+    m2 = float(np.mean(d * d))
+    if m2 == 0.0:
+        return 0.0
+    return float(np.mean(d * d * d)) / (m2 * math.sqrt(m2))
+
+
+def excess_kurtosis(x) -> float:
+    """The sample excess kurtosis m₄/m₂² − 3 of ``x`` (n,) (scipy's ``kurtosis`` with
+    ``bias=True``, Fisher's definition); 0 when x is constant. Powers are products."""
+    d = np.asarray(x, dtype=np.float64)
+    d = d - d.mean()
+    d2 = d * d
+    m2 = float(np.mean(d2))
+    if m2 == 0.0:
+        return 0.0
+    return float(np.mean(d2 * d2)) / (m2 * m2) - 3.0
+
+
+def normal_test(x) -> tuple[float, float]:
+    """D'Agostino and Pearson's omnibus test of normality of ``x`` (n ≥ 20,): (K², p) with
+    K² = Z(√b₁)² + Z(b₂)², the skewness and kurtosis statistics transformed to standard normals
+    (D'Agostino 1970; Anscombe and Glynn 1983), and p = exp(−K²/2), the χ²₂ tail (scipy's
+    ``normaltest``). Every power, root and logarithm is from :mod:`pisrl.portable`."""
+    a = np.asarray(x, dtype=np.float64)
+    n = float(len(a))
+    if n < 20:
+        raise ValueError(f"normal_test needs at least 20 samples, got {len(a)}")
+    log, exp = portable.log, portable.exp
+    # the skewness statistic
+    y = skewness(a) * math.sqrt((n + 1) * (n + 3) / (6.0 * (n - 2)))
+    beta2 = (
+        3.0 * (n * n + 27 * n - 70) * (n + 1) * (n + 3) / ((n - 2) * (n + 5) * (n + 7) * (n + 9))
+    )
+    w2 = -1.0 + math.sqrt(2.0 * (beta2 - 1.0))
+    delta = 1.0 / math.sqrt(0.5 * log(w2))
+    alpha = math.sqrt(2.0 / (w2 - 1.0))
+    y = 1.0 if y == 0.0 else y
+    t = y / alpha
+    z_skew = delta * log(t + math.sqrt(t * t + 1.0))
+    # the kurtosis statistic
+    b2 = excess_kurtosis(a) + 3.0
+    mean_b2 = 3.0 * (n - 1) / (n + 1)
+    var_b2 = 24.0 * n * (n - 2) * (n - 3) / ((n + 1) * (n + 1) * (n + 3) * (n + 5))
+    u = (b2 - mean_b2) / math.sqrt(var_b2)
+    sqrt_beta1 = (
+        6.0 * (n * n - 5 * n + 2) / ((n + 7) * (n + 9))
+        * math.sqrt(6.0 * (n + 3) * (n + 5) / (n * (n - 2) * (n - 3)))
+    )  # fmt: skip
+    root = math.sqrt(1.0 + 4.0 / (sqrt_beta1 * sqrt_beta1))
+    big_a = 6.0 + 8.0 / sqrt_beta1 * (2.0 / sqrt_beta1 + root)
+    term1 = 1.0 - 2.0 / (9.0 * big_a)
+    denom = 1.0 + u * math.sqrt(2.0 / (big_a - 4.0))
+    if denom == 0.0:
+        return math.nan, math.nan
+    ratio = (1.0 - 2.0 / big_a) / abs(denom)
+    term2 = math.copysign(exp(log(ratio) / 3.0), denom)  # the signed cube root
+    z_kurt = (term1 - term2) / math.sqrt(2.0 / (9.0 * big_a))
+    k2 = z_skew * z_skew + z_kurt * z_kurt
+    return float(k2), float(exp(-0.5 * k2))
+
+
 def mean_interval(x, confidence: float = 0.95) -> dict:
-    """Mean of ``x`` (n,) with a Student-t ``confidence`` interval (n − 1 degrees of freedom)."""
+    """Mean of ``x`` (n,) with a Student-t ``confidence`` interval (n − 1 degrees of freedom; the
+    quantile from :func:`pisrl.portable.t_quantile`, the same bits on every CPU)."""
     x = np.asarray(x, dtype=np.float64)
     n = x.size
     mean = float(x.mean())
     if n < 2:
         return {"mean": mean, "lo": math.nan, "hi": math.nan, "n": int(n), "sd": math.nan}
     sd = float(x.std(ddof=1))
-    from scipy import stats as scipy_stats  # imported here: 0.8 s that `import pisrl` spares
-
-    half = float(scipy_stats.t.ppf(0.5 + confidence / 2, n - 1)) * sd / math.sqrt(n)
+    half = portable.t_quantile(0.5 + confidence / 2, n - 1) * sd / math.sqrt(n)
     return {"mean": mean, "lo": mean - half, "hi": mean + half, "n": int(n), "sd": sd}

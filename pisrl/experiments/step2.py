@@ -46,6 +46,7 @@ from typing import Any
 
 import numpy as np
 
+from pisrl import portable
 from pisrl.algorithm import fig5_montecarlo as montecarlo
 from pisrl.algorithm.casebase import CaseBase, check_helicopter_case_base
 from pisrl.algorithm.fig3_imitation import check_management
@@ -542,8 +543,8 @@ def run(
     max_total = float(counters["max_total_reward"])
     # Fig. 6, episode after episode, while a whole episode fits in the budget (D13)
     while config.budget_left(counters["learning_episodes"], counters["steps_done"]):
-        gusts = rngs["gusts"].standard_normal((EPISODE_STEPS, 6))
-        explore = rngs["explore"].standard_normal((EPISODE_STEPS, ACTION_SIZE))
+        gusts = portable.standard_normal(rngs["gusts"], (EPISODE_STEPS, 6))
+        explore = portable.standard_normal(rngs["explore"], (EPISODE_STEPS, ACTION_SIZE))
         o = learning_episode(
             cb, config, max_total, counters["episode"], gusts, explore, buffers, wind
         )
@@ -630,7 +631,7 @@ def _summarise(config, initial, cb, curve, mc, counters, eval_rng, wind) -> dict
     and the final greedy case-base policies on the same ``eval_episodes`` fresh gust sequences
     (paired), so their differences have tight intervals."""
     E = config.eval_episodes
-    gusts = eval_rng.standard_normal((E, EPISODE_STEPS, 6))
+    gusts = portable.standard_normal(eval_rng, (E, EPISODE_STEPS, 6))
     kw = {"wind": config.mdp, "full_altitude": config.full_altitude}
     final = evaluate(cb, config.theta, "case_base", gusts, **kw)
     start = evaluate(initial, config.theta, "case_base", gusts, **kw)
@@ -640,7 +641,7 @@ def _summarise(config, initial, cb, curve, mc, counters, eval_rng, wind) -> dict
     crashed = curve["crashed"]
     mc_v, mc_t = mc["mc_values"], mc["mc_first_visit_mean"]
     ok = np.isfinite(mc_t)
-    clock = float(np.corrcoef(mc_v[ok], mc_t[ok])[0, 1]) if ok.sum() > 2 else math.nan
+    clock = portable.correlation(mc_v[ok], mc_t[ok]) if ok.sum() > 2 else math.nan
     return {
         "learning_episodes": n,
         "steps_done": counters["steps_done"],

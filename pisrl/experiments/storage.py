@@ -365,7 +365,8 @@ def git_commit() -> tuple[str | None, bool | None]:
 
 def package_versions() -> dict[str, str]:
     out = {"python": platform.python_version()}
-    for name in ("pisrl", "numpy", "numba", "scipy", "gymnasium", "matplotlib"):
+    names = ("pisrl", "numpy", "numba", "llvmlite", "scipy", "gymnasium", "matplotlib", "optuna")
+    for name in names:
         try:
             out[name] = metadata.version(name)
         except metadata.PackageNotFoundError:
@@ -373,11 +374,54 @@ def package_versions() -> dict[str, str]:
     return out
 
 
-def machine() -> dict[str, str | int]:
+def cpu_model() -> str:
+    """The CPU's model name (Linux: ``/proc/cpuinfo``), else what :mod:`platform` knows."""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            key, _, value = line.partition(":")
+            if key.strip() in ("model name", "Model", "Hardware", "cpu model"):
+                return value.strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
+def dispatch() -> dict:
+    """What a CPU changes in the libraries below the package: numpy's SIMD extensions, the BLAS
+    library and the kernel set it chose (threadpoolctl), the CPU numba compiles for, the C
+    library. The results do not depend on them (:mod:`pisrl.portable`); a manifest records them
+    so that a mismatch between two machines could be explained."""
+    import numpy as np
+
+    out: dict = {"libc": " ".join(platform.libc_ver()).strip() or None}
+    simd = np.__config__.CONFIG.get("SIMD Extensions", {})
+    out["numpy_simd"] = {"baseline": simd.get("baseline"), "found": simd.get("found")}
+    try:
+        import threadpoolctl
+
+        out["blas"] = [
+            {k: info.get(k) for k in ("internal_api", "version", "architecture", "threading_layer")}
+            for info in threadpoolctl.threadpool_info()
+            if info.get("user_api") == "blas"
+        ]
+    except ImportError:
+        out["blas"] = None
+    try:
+        import llvmlite.binding
+
+        out["numba_cpu"] = os.environ.get("NUMBA_CPU_NAME") or llvmlite.binding.get_host_cpu_name()
+    except ImportError:  # pragma: no cover - numba needs llvmlite
+        out["numba_cpu"] = None
+    return out
+
+
+def machine() -> dict:
     return {
         "platform": platform.platform(),
         "processor": platform.machine(),
+        "cpu_model": cpu_model(),
         "cpus": os.cpu_count() or 0,
+        "dispatch": dispatch(),
     }
 
 

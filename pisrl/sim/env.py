@@ -10,7 +10,7 @@ import numba
 import numpy as np
 from gymnasium import spaces
 
-from pisrl import validation
+from pisrl import portable, validation
 from pisrl.sim import helicopter, mdps
 from pisrl.sim.helicopter import (
     ACTION_SIZE,
@@ -165,9 +165,10 @@ class HelicopterHoverEnv(gym.Env[np.ndarray, np.ndarray]):
     `info` after a step: `t` (steps taken), `crashed`, `cost` (see Cost) and `wind`, the world
     wind (north, east) in m/s at the start of the step; after a reset: `t`, `crashed`, `wind`.
 
-    Gust normals: each step draws `self.np_random.standard_normal(6)` (columns u, v, w, p, q, r),
-    and nothing else is random, so `reset(seed=s)` followed by n steps of a policy is
-    `helicopter.rollout(policy, wind, np.random.default_rng(s).standard_normal((n, 6)), n)`.
+    Gust normals: each step draws `pisrl.portable.standard_normal(self.np_random, 6)` (columns
+    u, v, w, p, q, r; the same numbers on every CPU), and nothing else is random, so
+    `reset(seed=s)` followed by n steps of a policy is `helicopter.rollout_seeded(policy, wind,
+    np.random.default_rng(s), n)`.
 
     ```python
     >>> import gymnasium as gym
@@ -182,7 +183,7 @@ class HelicopterHoverEnv(gym.Env[np.ndarray, np.ndarray]):
     ...     obs, reward, terminated, truncated, info = env.step(teacher(obs))
     ...     total += reward
     >>> print(f"{total:.6f}", terminated, truncated, info["t"])
-    -76959.451737 False True 6000
+    -78723.980338 False True 6000
 
     ```
 
@@ -221,8 +222,9 @@ class HelicopterHoverEnv(gym.Env[np.ndarray, np.ndarray]):
     1. The gust state is zeroed at every reset (the Java code carries it over from the previous
        episode), so that `reset(seed=…)` is deterministic as Gymnasium requires;
        `carry_noise=True` restores the Java behaviour for unseeded resets.
-    2. The gust normals come from NumPy's PCG64 stream of `self.np_random`, not Java's
-       `Random`: the same distribution, not the same numbers.
+    2. The gust normals come from NumPy's PCG64 stream of `self.np_random` through the
+       package's Box–Muller transform (`pisrl.portable.standard_normal`), not Java's `Random`:
+       the same distribution, not the same numbers, and the same numbers on every CPU.
     3. Options the competition did not have: `noise=False`, `full_altitude=True` (the Java
        crash test never checks the altitude: it tests y twice), replayed normals.
     4. The episode's end is reported as Gymnasium's `terminated` (crash) or `truncated`
@@ -230,7 +232,9 @@ class HelicopterHoverEnv(gym.Env[np.ndarray, np.ndarray]):
 
     ## Version History
 
-    * v0: initial version (`pisrl` 0.1); `info["cost"]` added (the episodes are unchanged).
+    * v0: initial version (`pisrl` 0.1); `info["cost"]` added (the episodes are unchanged);
+      the gust normals and `sin`/`cos` made the same on every CPU (`pisrl.portable`): the same
+      distribution and dynamics, other numbers than the first releases of 0.1.
     """
 
     metadata = {"render_modes": []}
@@ -324,7 +328,7 @@ class HelicopterHoverEnv(gym.Env[np.ndarray, np.ndarray]):
                 )
             self._xi[:] = self._replay[t]
         elif self.noise:
-            self.np_random.standard_normal(out=self._xi)
+            portable.standard_normal(self.np_random, out=self._xi)
         crashed, reward, wind_n, wind_e = _step(
             self._state, t, a, self._xi, self._coefficients, self.full_altitude, self._obs
         )

@@ -48,7 +48,7 @@ from typing import NamedTuple
 import numba
 import numpy as np
 
-from pisrl import validation
+from pisrl import portable, validation
 from pisrl.sim import mdps
 from pisrl.sim.teacher import TEACHER_B, TEACHER_W, linear_action
 
@@ -76,12 +76,15 @@ GUST_MULTIPLIER = 2.0
 MAX_VEL = 5.0  # m/s
 MAX_POS = 20.0  # m
 MAX_RATE = 2 * 3.1415 * 2  # rad/s, the competition's literal (not 4π)
-MIN_QW = math.cos(15.0 / 180.0 * math.pi)  # crash when |q_w| falls below it
+MIN_QW = 0.9659258262890683  # cos 15° = (√6 + √2)/4, the nearest double: crash when |q_w| < it
 MAX_ACTION = 1.0
 WIND_MAX = 5.0  # m/s
 
 #: Crash penalty per remaining step: 3·MAX_POS² + 3·MAX_RATE² + 3·MAX_VEL² + (1 − cos²15°).
-CRASH_COST = 3 * MAX_POS**2 + 3 * MAX_RATE**2 + 3 * MAX_VEL**2 + (1.0 - MIN_QW**2)
+CRASH_COST = (
+    3 * MAX_POS * MAX_POS + 3 * MAX_RATE * MAX_RATE + 3 * MAX_VEL * MAX_VEL
+    + (1.0 - MIN_QW * MIN_QW)
+)  # fmt: skip
 
 #: The largest magnitude accepted in gust normals. Standard normals never come near it (a
 #: generator's largest draws are below 10); far larger values overflow the dynamics to NaN.
@@ -173,8 +176,8 @@ def substep_time(t, j):
 def wind_at(wind, tau):
     """World wind (north, east) in m/s at time ``tau`` (s): A·sin(Ω·τ + φ) + C per axis (§5)."""
     return (
-        wind[0] * math.sin(wind[1] * tau + wind[2]) + wind[3],
-        wind[4] * math.sin(wind[5] * tau + wind[6]) + wind[7],
+        wind[0] * portable.sin(wind[1] * tau + wind[2]) + wind[3],
+        wind[4] * portable.sin(wind[5] * tau + wind[6]) + wind[7],
     )
 
 
@@ -275,9 +278,9 @@ def _advance(state, t, action, xi, wind, table, full_altitude):
             dx, dy, dz = hx, hy, hz
             dw = math.sqrt(1.0 - (hx * hx + hy * hy + hz * hz))
         else:
-            s = math.sin(angle / 2.0) / angle
+            sin_half, dw = portable.sincos(angle / 2.0)
+            s = sin_half / angle
             dx, dy, dz = rx * s, ry * s, rz * s
-            dw = math.cos(angle / 2.0)
         nqx, nqy, nqz, nqw = _qmul(qx, qy, qz, qw, dx, dy, dz, dw)
         # 3.7 angular rate
         nwx = wx + DT * (-_ADP * wx + AILERON_GAIN * a_ail + n4)
@@ -692,17 +695,17 @@ def rollout_seeded(
     *,
     full_altitude: bool = False,
 ) -> Rollout:
-    """:func:`rollout` with the gust normals ``rng.standard_normal((steps, 6))``.
+    """:func:`rollout` with the gust normals ``portable.standard_normal(rng, (steps, 6))``.
 
-    This is the stream :class:`pisrl.sim.env.HelicopterHoverEnv` draws (one ``standard_normal(6)``
-    per step), so ``rollout_seeded(p, w, np.random.default_rng(s))`` is the episode of
+    This is the stream :class:`pisrl.sim.env.HelicopterHoverEnv` draws (six normals per step:
+    the same numbers), so ``rollout_seeded(p, w, np.random.default_rng(s))`` is the episode of
     ``env.reset(seed=s)`` under the same policy.
     """
     if not isinstance(rng, np.random.Generator):
         raise TypeError(f"rng must be a numpy.random.Generator, got {type(rng).__name__}")
     steps = _check_steps(steps)
     validation.boolean(full_altitude, "full_altitude")
-    normals = rng.standard_normal((steps, 6))
+    normals = portable.standard_normal(rng, (steps, 6))
     return rollout(policy, wind, normals, steps, full_altitude=full_altitude)
 
 

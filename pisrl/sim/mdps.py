@@ -19,6 +19,8 @@ from importlib import resources
 
 import numpy as np
 
+from pisrl import portable
+
 WIND_MAX = 5.0  # m/s
 PAPER_MDP = "2009-1"
 YEARS = (2008, 2009)
@@ -163,7 +165,7 @@ def _north_parameter(rng: np.random.Generator, year: int) -> float:
     weights = [w for w, _, _ in _NORTH_MIXTURE]
     _, mean, std = _NORTH_MIXTURE[rng.choice(len(_NORTH_MIXTURE), p=weights)]
     while True:
-        x = rng.normal(mean, std)
+        x = mean + std * portable.standard_normal(rng)
         if -1.0 <= x <= 1.0:  # the parameter range: [-1, 1] (2008), |x| in [0, 1] (2009)
             return float(abs(x) if year == 2009 else x)
 

@@ -39,6 +39,7 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 import numpy as np
 
+from pisrl import portable
 from pisrl.experiments import figures, search, stats, storage
 from pisrl.experiments.pipeline import draw_context
 from pisrl.experiments.report import row_rng
@@ -291,7 +292,7 @@ for (lab_b, variant), _ in sorted(best_runs.items()):
     ret = np.mean([c["returns"][:n] for c in curves], axis=0)
     steps = curves[0]["steps_done"][:n]
     k = min(20, n)
-    smooth = np.convolve(ret, np.ones(k) / k, mode="valid")
+    smooth = portable.moving_mean(np.ascontiguousarray(ret, dtype=np.float64), k)
     ax.plot(steps[k - 1 :] / 1e6, -smooth, label=f"chosen at {lab_b} (mean of {len(curves)} seeds)")
 ax.set_yscale("log")
 ax.set_xlabel("step-2 simulator steps (millions)")

@@ -26,6 +26,7 @@
 import matplotlib.pyplot as plt
 import numpy as np
 
+from pisrl import portable
 from pisrl.experiments import figures, journal, storage
 from pisrl.experiments.pipeline import draw_context
 
@@ -48,7 +49,7 @@ for ax, ((method, sigma), rs) in zip(axes.ravel(), runs.items(), strict=False):
         ax.plot(x[r["crashed"]], r["returns"][r["crashed"]], "^", color="tab:blue", ms=3)
     mean = np.mean([r["returns"][:n] for r in rs], axis=0)
     w = min(WINDOW, n)
-    trend = np.convolve(mean, np.ones(w) / w, mode="valid")
+    trend = portable.moving_mean(np.ascontiguousarray(mean, dtype=np.float64), w)
     ax.plot(np.arange(w, n + 1), trend, color=colour, lw=1.2,
             label=f"mean of {len(rs)} runs, {w}-episode moving average")  # fmt: skip
     crashes = sum(r["crashes"] for r in rs)

@@ -21,6 +21,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
+from pisrl import portable
 from pisrl.experiments import figures, initial_policies, pipeline, report, storage
 
 NAME = "fig24_initial_policies"
@@ -82,12 +83,11 @@ def draw(ctx) -> dict:
         colour, n = colours[start], min(len(ret) for ret, _ in curves)
         # (a) the mean over runs of each run's moving mean of its uncrashed episodes' returns
         window = max(1, min(WINDOW, n))
-        kernel = np.ones(window)
         means = []
         for ret, cr in curves:
             ok = (~cr[:n]).astype(np.float64)
-            total = np.convolve(np.where(ok > 0, ret[:n], 0.0), kernel, "valid")
-            count = np.convolve(ok, kernel, "valid")
+            total = portable.moving_sum(np.where(ok > 0, ret[:n], 0.0), window)
+            count = portable.moving_sum(ok, window)
             with np.errstate(invalid="ignore", divide="ignore"):
                 means.append(np.where(count > 0, total / count, np.nan))
         means = np.array(means)

@@ -31,9 +31,8 @@
 from __future__ import annotations
 
 import numpy as np
-from scipy.stats import spearmanr
 
-from pisrl.experiments import figures, step1, storage
+from pisrl.experiments import figures, stats, step1, storage
 
 run = figures.step1_results()
 saved = step1.load_run(run.folder)
@@ -44,8 +43,8 @@ acted = count > 0
 mean_reward = np.full(len(count), np.nan)
 mean_reward[acted] = reward_sum[acted] / count[acted]
 x, y = states[:, 3], states[:, 4]
-radius_xy = np.hypot(x, y)
-radius = np.sqrt((states**2).sum(axis=1))
+radius_xy = np.sqrt(x * x + y * y)
+radius = np.sqrt((states * states).sum(axis=1))
 
 # %% [markdown]
 # ## Numbers: is the reward largest near the origin?
@@ -54,8 +53,8 @@ radius = np.sqrt((states**2).sum(axis=1))
 r_acted, m_acted = radius_xy[acted], mean_reward[acted]
 inner = r_acted <= np.quantile(r_acted, 0.25)
 outer = r_acted >= np.quantile(r_acted, 0.75)
-rank_corr = float(spearmanr(radius[acted], m_acted).statistic)
-best = np.argsort(m_acted)[-max(1, len(m_acted) // 100) :]  # the top 1 % of cases
+rank_corr = stats.spearman(radius[acted], m_acted)
+best = np.argsort(m_acted, kind="stable")[-max(1, len(m_acted) // 100) :]  # the top 1 % of cases
 print(
     f"|CB| = {len(count)}; {int(acted.sum())} cases acted in the evaluation episodes, "
     f"{int((~acted).sum())} never did"

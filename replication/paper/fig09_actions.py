@@ -32,7 +32,7 @@ from __future__ import annotations
 import numpy as np
 from scipy import stats as sps
 
-from pisrl.experiments import figures, step1, storage
+from pisrl.experiments import figures, stats, step1, storage
 
 run = figures.step1_results()
 saved = step1.load_run(run.folder)
@@ -47,14 +47,14 @@ labels = ["a1 aileron", "a2 elevator", "a3 rudder", "a4 collective"]
 rows = []
 for k, label in enumerate(labels):
     a = actions[:, k]
-    k2, p = sps.normaltest(a)
+    k2, p = stats.normal_test(a)
     rows.append(
         {
             "dimension": label,
             "mean": float(a.mean()),
             "std": float(a.std(ddof=1)),
-            "skewness": float(sps.skew(a)),
-            "excess_kurtosis": float(sps.kurtosis(a)),
+            "skewness": stats.skewness(a),
+            "excess_kurtosis": stats.excess_kurtosis(a),
             "k2": float(k2),
             "p_value": float(p),
             "clipped_fraction": float(np.mean(np.abs(a) >= 1.0)),

@@ -56,6 +56,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
+from pisrl import portable
 from pisrl.experiments import figures, pipeline, report, storage
 
 NAME = "fig10_learning"
@@ -284,7 +285,7 @@ def _pisrl_panel(ax, runs, variant, title):
         label_ = f"run {rep + 1} ({int(crashed.sum())} crashes)"
         ax.plot(x, y, "--", color=shade, lw=0.5, alpha=0.6, label=label_)
         if len(y) >= WINDOW:  # the trend under the exploration noise
-            trend = np.convolve(y, np.ones(WINDOW) / WINDOW, mode="valid")
+            trend = portable.moving_mean(np.ascontiguousarray(y, dtype=np.float64), WINDOW)
             ax.plot(x[WINDOW - 1 :], trend, "-", color=shade, lw=1.8)
         ax.plot(x[crashed], np.clip(y[crashed], -1.25e5, None), "^", color="tab:blue", ms=6)
         ax.axhline(s["eval"]["cb_return"]["mean"], color=shade, lw=0.6, alpha=0.6)

@@ -42,6 +42,7 @@ from pathlib import Path
 
 import numpy as np
 
+from pisrl import portable
 from pisrl.algorithm import fig3_imitation as imitation
 from pisrl.algorithm import fig5_montecarlo as montecarlo
 from pisrl.algorithm import fig6_improvement as improvement
@@ -125,7 +126,7 @@ evidence["action_sd"] = sd
 cb = cb1.copy()
 mc = montecarlo.monte_carlo_values(cb, theta=STEP1_THETA, episodes=MC_EPISODES, rng=rng_mc)
 ok = mc.visits > 0
-clock = float(np.corrcoef(mc.values[ok], mc.first_visit_mean[ok])[0, 1])
+clock = portable.correlation(mc.values[ok], mc.first_visit_mean[ok])
 print(
     f"MC returns: mean {mc.returns.mean():.0f}, sd {mc.returns.std(ddof=1):.0f}, "
     f"best {mc.returns.max():.0f}; cases visited {ok.mean():.3f}; "
@@ -147,8 +148,8 @@ evidence["mc"] = {
 never = -1e30  # a maxTotalRwEpisode no episode can approach: test (d) never passes
 probe = {}
 buffers = improvement.EpisodeBuffers()
-gusts = rng_probe.standard_normal((PROBE_EPISODES, EPISODE_STEPS, 6))
-explore = rng_probe.standard_normal((PROBE_EPISODES, EPISODE_STEPS, 4))
+gusts = portable.standard_normal(rng_probe, (PROBE_EPISODES, EPISODE_STEPS, 6))
+explore = portable.standard_normal(rng_probe, (PROBE_EPISODES, EPISODE_STEPS, 4))
 for kappa in KAPPAS:
     for noise in step2.NOISE_MODES:
         cfg = step2.ImprovementConfig(
@@ -202,8 +203,8 @@ evidence["visit_rate_quantiles"] = np.quantile(p, [0.1, 0.25, 0.5, 0.75, 0.9])
 
 # %%
 G, X = SPREAD
-g_all = rng_probe.standard_normal((G, EPISODE_STEPS, 6))
-x_all = rng_probe.standard_normal((X, EPISODE_STEPS, 4))
+g_all = portable.standard_normal(rng_probe, (G, EPISODE_STEPS, 6))
+x_all = portable.standard_normal(rng_probe, (X, EPISODE_STEPS, 4))
 spread = {}
 for noise in step2.NOISE_MODES:
     cfg = step2.ImprovementConfig(theta=STEP1_THETA, sigma=tuple(sigma), noise=noise)
