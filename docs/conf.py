@@ -3,6 +3,10 @@
 The pages are Markdown (MyST); the API reference is generated from the docstrings by autodoc.
 The figure pages show the committed images of ``paper_figures/`` by relative paths, and the
 replication page includes ``paper_figures/REPLICATION.md`` as it is generated.
+
+The site works offline (a file:// URL, no network): MathJax comes from
+``sphinx-mathjax-offline``, which copies MathJax into ``_static/mathjax``.
+``docs/check_site.py`` opens the built pages in headless Chromium and checks exactly that.
 """
 
 from __future__ import annotations
@@ -28,6 +32,8 @@ extensions = [
     "sphinx.ext.autodoc",
     "sphinx.ext.napoleon",
     "sphinx.ext.mathjax",
+    # MathJax 3.2.2 in the site's _static/ (it sets mathjax_path; `setup` below picks the output)
+    "sphinx-mathjax-offline",
     "sphinx.ext.viewcode",
 ]
 
@@ -48,6 +54,11 @@ autodoc_preserve_defaults = True
 # Cross-references to third-party names (numpy, numba types) are not resolved: no intersphinx
 # (the build is offline), and a reference Sphinx cannot find is left as plain text.
 nitpicky = False
+
+# MathJax 3 (the bundled copy), SVG output: the glyphs are drawn as paths, so no web font has to
+# load from a file:// page. MyST adds the classes that MathJax is to process to this config.
+MATHJAX_OUTPUT = "mathjax/tex-svg.js"
+mathjax3_config = {"svg": {"fontCache": "global"}}
 
 html_theme = "alabaster"
 html_title = f"pisrl {release}"
@@ -95,6 +106,9 @@ def setup(app):
             MystParser().parse("\n".join(text), document)
             return list(document.children)
 
+    # sphinx-mathjax-offline points mathjax_path at its CHTML build when it is set up, which
+    # is before this function runs: choose the SVG build of the same bundled copy.
+    app.config.mathjax_path = MATHJAX_OUTPUT
     app.add_directive("md-docstring", MarkdownDocstring)
     app.connect("autodoc-process-docstring", _markdown_docstring)
     return {"parallel_read_safe": True}
