@@ -4,8 +4,8 @@ The pages are Markdown (MyST); the API reference is generated from the docstring
 The figure pages show the committed images of ``paper_figures/`` by relative paths, and the
 replication page includes ``paper_figures/REPLICATION.md`` as it is generated.
 
-The site works offline (a file:// URL, no network): MathJax comes from
-``sphinx-mathjax-offline``, which copies MathJax into ``_static/mathjax``.
+The site works offline (a file:// URL, no network): the theme ships its own styles and fonts,
+and MathJax comes from ``sphinx-mathjax-offline``, which copies MathJax into ``_static/mathjax``.
 ``docs/check_site.py`` opens the built pages in headless Chromium and checks exactly that.
 """
 
@@ -18,6 +18,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 # Document the package of this tree even when another copy is installed.
 sys.path.insert(0, str(ROOT))
+# The project's own Sphinx extensions (the verdict classes of the replication table).
+sys.path.insert(0, str(ROOT / "docs" / "_ext"))
 
 import pisrl  # noqa: E402
 
@@ -35,6 +37,7 @@ extensions = [
     # MathJax 3.2.2 in the site's _static/ (it sets mathjax_path; `setup` below picks the output)
     "sphinx-mathjax-offline",
     "sphinx.ext.viewcode",
+    "verdicts",
 ]
 
 source_suffix = {".md": "markdown", ".rst": "restructuredtext"}
@@ -60,9 +63,27 @@ nitpicky = False
 MATHJAX_OUTPUT = "mathjax/tex-svg.js"
 mathjax3_config = {"svg": {"fontCache": "global"}}
 
-html_theme = "alabaster"
+# sphinx-book-theme (on the PyData theme): the whole table of contents in the left sidebar, a
+# wide article, readable tables; its styles, scripts and icon fonts are all in _static/.
+html_theme = "sphinx_book_theme"
 html_title = f"pisrl {release}"
-html_static_path: list[str] = []
+html_theme_options = {
+    "home_page_in_toc": True,
+    "show_navbar_depth": 1,
+    "show_toc_level": 2,
+    "use_download_button": False,
+    "use_fullscreen_button": False,
+    # The search field is in the sidebar; the page header stays empty.
+    "navbar_persistent": [],
+    # The verdict table's page needs the width: no page table of contents beside it.
+    "secondary_sidebar_items": {"**": ["page-toc"], "replication": []},
+}
+# The copies of the sources keep Sphinx's ``.md.txt`` (sphinx-book-theme would name them ``.md``),
+# so that no copy under _build/ is taken for a page of docs/ (tests/test_docs.py reads those).
+html_sourcelink_suffix = ".txt"
+html_static_path = ["_static"]
+# The verdict colours, the wide verdict table, listings that wrap (see the file's comments).
+html_css_files = ["pisrl.css"]
 
 # Gymnasium's own methods (``reset``, ``step``, ``render``) carry Google-style docstrings that
 # are not ours; document what the project wrote only.
