@@ -10,7 +10,7 @@ nox (Python >= 3.11); nox never downloads an interpreter.
     nox -s citation   # validate CITATION.cff against the CFF 1.2.0 schema
     nox -s figures    # the main job: rebuild the paper's figures
     nox -s smoke      # the figures pipeline at smoke-test size (for CI)
-    nox -s docs       # build docs/ to HTML (Sphinx + MyST), warnings as errors
+    nox -s docs       # build docs/ to HTML (Sphinx + MyST, -W), then check it in Chromium
 
 Arguments after ``--`` go to pytest, to ``python -m pisrl.experiments.replicate`` or to
 ``sphinx-build``, e.g. ``nox -s tests -- -x -k teacher``.
@@ -117,12 +117,20 @@ def smoke(session: nox.Session) -> None:
 
 @nox.session(python=PYTHON)
 def docs(session: nox.Session) -> None:
-    """Build ``docs/`` to HTML in ``docs/_build/html``: Sphinx with MyST, autodoc of the package.
+    """Build ``docs/`` to HTML in ``docs/_build/html``, then check it in a browser, offline.
 
-    Warnings are errors (``-W``), and ``--keep-going`` reports all of them in one run. The
-    figure pages show the committed images of ``paper_figures/`` and include its verdict table.
+    Sphinx with MyST, autodoc of the package; warnings are errors (``-W``), and
+    ``--keep-going`` reports all of them in one run. The figure pages show the committed images
+    of ``paper_figures/`` and include its verdict table.
+
+    ``docs/check_site.py`` then opens every page from its file:// URL in headless Chromium with
+    the network off and fails on an equation left as TeX, a broken image or internal link, a
+    listing cut at its edge, a cramped table or a request for a remote file; it writes
+    screenshots to ``docs/_build/screenshots/``. Without Chromium (``apt-get install
+    chromium``) it says so and skips the browser part; the link checks still run.
     """
     session.install(".[docs]")
+    html = ROOT / "docs" / "_build" / "html"
     session.run(
         "sphinx-build",
         "-b",
@@ -131,6 +139,7 @@ def docs(session: nox.Session) -> None:
         "--keep-going",
         "-q",
         str(ROOT / "docs"),
-        str(ROOT / "docs" / "_build" / "html"),
+        str(html),
         *session.posargs,
     )
+    session.run("python", str(ROOT / "docs" / "check_site.py"), str(html))
