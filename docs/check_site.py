@@ -628,7 +628,16 @@ def browser_checks(
     return problems, totals, written
 
 
+def _once(found: list[str]) -> list[str]:
+    """Each problem once, in order, with how many times it was seen when more than once."""
+    seen: dict[str, int] = {}
+    for problem in found:
+        seen[problem] = seen.get(problem, 0) + 1
+    return [p if n == 1 else f"{p} ({n} times)" for p, n in seen.items()]
+
+
 def report(title: str, problems: dict[str, list[str]]) -> int:
+    problems = {page: _once(found) for page, found in problems.items()}
     count = sum(len(v) for v in problems.values())
     for page, found in problems.items():
         print(f"  {page}")
