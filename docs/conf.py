@@ -3,6 +3,10 @@
 The pages are Markdown (MyST); the API reference is generated from the docstrings by autodoc.
 The figure pages show the committed images of ``paper_figures/`` by relative paths, and the
 replication page includes ``paper_figures/REPLICATION.md`` as it is generated.
+
+The site works offline (a file:// URL, no network): the theme ships its own styles and fonts,
+and MathJax comes from ``sphinx-mathjax-offline``, which copies MathJax into ``_static/mathjax``.
+``docs/check_site.py`` opens the built pages in headless Chromium and checks exactly that.
 """
 
 from __future__ import annotations
@@ -14,6 +18,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 # Document the package of this tree even when another copy is installed.
 sys.path.insert(0, str(ROOT))
+# The project's own Sphinx extensions (the verdict classes of the replication table).
+sys.path.insert(0, str(ROOT / "docs" / "_ext"))
 
 import pisrl  # noqa: E402
 
@@ -28,7 +34,10 @@ extensions = [
     "sphinx.ext.autodoc",
     "sphinx.ext.napoleon",
     "sphinx.ext.mathjax",
+    # MathJax 3.2.2 in the site's _static/ (it sets mathjax_path; `setup` below picks the output)
+    "sphinx-mathjax-offline",
     "sphinx.ext.viewcode",
+    "verdicts",
 ]
 
 source_suffix = {".md": "markdown", ".rst": "restructuredtext"}
@@ -49,9 +58,32 @@ autodoc_preserve_defaults = True
 # (the build is offline), and a reference Sphinx cannot find is left as plain text.
 nitpicky = False
 
-html_theme = "alabaster"
+# MathJax 3 (the bundled copy), SVG output: the glyphs are drawn as paths, so no web font has to
+# load from a file:// page. MyST adds the classes that MathJax is to process to this config.
+MATHJAX_OUTPUT = "mathjax/tex-svg.js"
+mathjax3_config = {"svg": {"fontCache": "global"}}
+
+# sphinx-book-theme (on the PyData theme): the whole table of contents in the left sidebar, a
+# wide article, readable tables; its styles, scripts and icon fonts are all in _static/.
+html_theme = "sphinx_book_theme"
 html_title = f"pisrl {release}"
-html_static_path: list[str] = []
+html_theme_options = {
+    "home_page_in_toc": True,
+    "show_navbar_depth": 1,
+    "show_toc_level": 2,
+    "use_download_button": False,
+    "use_fullscreen_button": False,
+    # The search field is in the sidebar; the page header stays empty.
+    "navbar_persistent": [],
+    # The verdict table's page needs the width: no page table of contents beside it.
+    "secondary_sidebar_items": {"**": ["page-toc"], "replication": []},
+}
+# The copies of the sources keep Sphinx's ``.md.txt`` (sphinx-book-theme would name them ``.md``),
+# so that no copy under _build/ is taken for a page of docs/ (tests/test_docs.py reads those).
+html_sourcelink_suffix = ".txt"
+html_static_path = ["_static"]
+# The verdict colours, the wide verdict table, listings that wrap (see the file's comments).
+html_css_files = ["pisrl.css"]
 
 # Gymnasium's own methods (``reset``, ``step``, ``render``) carry Google-style docstrings that
 # are not ours; document what the project wrote only.
@@ -95,6 +127,9 @@ def setup(app):
             MystParser().parse("\n".join(text), document)
             return list(document.children)
 
+    # sphinx-mathjax-offline points mathjax_path at its CHTML build when it is set up, which
+    # is before this function runs: choose the SVG build of the same bundled copy.
+    app.config.mathjax_path = MATHJAX_OUTPUT
     app.add_directive("md-docstring", MarkdownDocstring)
     app.connect("autodoc-process-docstring", _markdown_docstring)
     return {"parallel_read_safe": True}
