@@ -11,6 +11,12 @@ nox (Python >= 3.11); nox never downloads an interpreter.
     nox -s figures    # the main job: rebuild the paper's figures
     nox -s smoke      # the figures pipeline at smoke-test size (for CI)
     nox -s docs       # build docs/ to HTML (Sphinx + MyST, -W), then check it in Chromium
+    nox -s search     # the frontier search (its own profile, Optuna)
+    nox -s lock       # refresh the locked requirements in requirements/ (uv)
+
+Every session but ``lint``, ``citation`` and ``lock`` installs the exact versions of
+``requirements/<name>.txt`` (hashes checked), then the package itself without dependencies, so a
+machine next year gets the versions the manifests record.
 
 Arguments after ``--`` go to pytest, to ``python -m pisrl.experiments.replicate`` or to
 ``sphinx-build``, e.g. ``nox -s tests -- -x -k teacher``.
@@ -32,8 +38,23 @@ PYTHON = None
 LINT_PATHS = ["pisrl", "tests", "replication", "studies", "noxfile.py"]
 RUFF = "ruff==0.17.7"
 CFFCONVERT = "cffconvert==2.0.0"
+UV = "uv==0.13.15"
+#: requirements/<lock>.txt → the extras it locks (``nox -s lock`` writes them)
+LOCKS = {
+    "tests": ["test", "figures", "dask", "search"],
+    "figures": ["figures", "dask"],
+    "search": ["figures", "dask", "search"],
+    "docs": ["docs"],
+}
 # pytest exits with 5 when it collects no test; a marker selection may be empty.
 PYTEST_OK = [0, 5]
+
+
+def install(session: nox.Session, lock: str) -> None:
+    """The locked requirements ``requirements/<lock>.txt`` (pip checks every hash), then the
+    package without its dependencies (they are all in the lock)."""
+    session.install("-r", str(ROOT / "requirements" / f"{lock}.txt"))
+    session.install("--no-deps", str(ROOT))
 
 
 @nox.session(python=PYTHON)
@@ -43,21 +64,21 @@ def tests(session: nox.Session) -> None:
     The figures and dask extras are installed too: the redraw tests need matplotlib and the
     executor tests run a real Dask ``LocalCluster`` on loopback.
     """
-    session.install(".[test,figures,dask]")
+    install(session, "tests")
     session.run("pytest", "-m", "not slow and not bench", *session.posargs, success_codes=PYTEST_OK)
 
 
 @nox.session(python=PYTHON)
 def slow(session: nox.Session) -> None:
     """Run only the tests marked ``slow``."""
-    session.install(".[test,figures,dask]")
+    install(session, "tests")
     session.run("pytest", "-m", "slow", *session.posargs, success_codes=PYTEST_OK)
 
 
 @nox.session(python=PYTHON)
 def bench(session: nox.Session) -> None:
     """Run the benchmarks (marked ``bench``) and save their JSON under ``.benchmarks/``."""
-    session.install(".[test]")
+    install(session, "tests")
     session.run(
         "pytest",
         "-m",
@@ -91,7 +112,7 @@ def citation(session: nox.Session) -> None:
     session.run("cffconvert", "--validate", "--infile", str(ROOT / "CITATION.cff"))
 
 
-def _replicate(session: nox.Session, *args: str) -> None:
+def _replicate(session: nox.Session, *args: str, lock: str = "figures") -> None:
     """Install the figures extra and run the pipeline ``python -m pisrl.experiments.replicate``.
 
     This is the place to extend the main job: every step that rebuilding Figures 7-11
@@ -99,13 +120,13 @@ def _replicate(session: nox.Session, *args: str) -> None:
     ``paper_figures/REPLICATION.md``) is run from here, so that ``nox -s figures`` on a
     fresh machine does the whole job.
     """
-    session.install(".[figures,dask]")
+    install(session, lock)
     session.run("python", "-m", "pisrl.experiments.replicate", *args, *session.posargs)
 
 
 @nox.session(python=PYTHON)
 def figures(session: nox.Session) -> None:
-    """The main job: rebuild the paper's Figures 7-11 (for now: the baseline score)."""
+    """The main job: every figure with its data and manifest, and the verdict table."""
     _replicate(session)
 
 
@@ -113,6 +134,13 @@ def figures(session: nox.Session) -> None:
 def smoke(session: nox.Session) -> None:
     """The figures pipeline with ``--profile smoke``: small and quick, for CI."""
     _replicate(session, "--profile", "smoke")
+
+
+@nox.session(python=PYTHON)
+def search(session: nox.Session) -> None:
+    """The frontier search (``--profile search``): its study on Optuna, its record written to
+    ``replication/search/``."""
+    _replicate(session, "--profile", "search", lock="search")
 
 
 @nox.session(python=PYTHON)
@@ -129,7 +157,7 @@ def docs(session: nox.Session) -> None:
     screenshots to ``docs/_build/screenshots/``. Without Chromium (``apt-get install
     chromium``) it says so and skips the browser part; the link checks still run.
     """
-    session.install(".[docs]")
+    install(session, "docs")
     html = ROOT / "docs" / "_build" / "html"
     session.run(
         "sphinx-build",
@@ -143,3 +171,23 @@ def docs(session: nox.Session) -> None:
         *session.posargs,
     )
     session.run("python", str(ROOT / "docs" / "check_site.py"), str(html))
+
+
+@nox.session(python=PYTHON)
+def lock(session: nox.Session) -> None:
+    """Refresh ``requirements/*.txt`` from ``pyproject.toml``: uv resolves every extra of
+    :data:`LOCKS` for every platform and Python >= 3.11 (one version per package), with the
+    hashes of every file. Review the diff, run the tests, and commit the locks with the change
+    that needed them; a new lock may change results only through a package's own behaviour,
+    never its CPU dispatch (D30)."""
+    session.install(UV)
+    for name, extras in LOCKS.items():
+        session.run(
+            "uv", "pip", "compile", str(ROOT / "pyproject.toml"),
+            *[a for e in extras for a in ("--extra", e)],
+            "--universal", "--fork-strategy", "fewest", "--python-version", "3.11",
+            "--generate-hashes", "--no-emit-package", "pisrl",
+            "--custom-compile-command", "nox -s lock",
+            "-o", str(ROOT / "requirements" / f"{name}.txt"),
+            *session.posargs,
+        )  # fmt: skip
