@@ -25,8 +25,9 @@ bits everywhere. Each is a compiled function that kernels call and Python can ca
   4·10⁴), deterministic beyond.
 * :func:`exp`, :func:`expm1`, :func:`log`, :func:`tanh`, :func:`atan`, :func:`acos`, :func:`powi`.
 * :func:`standard_normal` — standard normals from a ``numpy.random.Generator``'s raw 64-bit
-  words by the Box–Muller transform (two words per pair), in place of ``Generator.standard_normal``
-  (whose numbers depend on libm). Same generator state → same bytes on every machine.
+  words, one each, by the inverse of the normal distribution function (Wichura's AS 241,
+  :func:`normal_quantile`), in place of ``Generator.standard_normal`` (whose numbers depend on
+  libm). Same generator state → same bytes on every machine.
 * :func:`dot`, :func:`norm`, :func:`sum_sq`, :func:`mat_vec`, :func:`mat_mul`,
   :func:`moving_mean`, :func:`moving_sum`, :func:`correlation` — sums in index order, for code
   that would otherwise reach BLAS (``@``, ``np.dot``, ``np.convolve``, ``np.corrcoef``).
@@ -255,26 +256,6 @@ def cos(x):
     return sincos(x)[1]
 
 
-@numba.njit(cache=True, inline="always")
-def _sincos_turn(u):
-    """(cos 2πu, sin 2πu) for u ∈ [0, 1): the quadrant from 4u exactly, then the kernels on
-    (π/2)·g with |g| ≤ ½."""
-    v = 4.0 * u  # exact
-    k = math.floor(v + 0.5)
-    g = v - k  # exact, in [−½, ½]
-    r = g * HALF_PI
-    s = _sin_kernel(r)
-    c = _cos_kernel(r)
-    q = int(k) & 3
-    if q == 0:
-        return c, s
-    if q == 1:
-        return -s, c
-    if q == 2:
-        return -c, -s
-    return s, -c
-
-
 # --------------------------------------------------------------------------------------------
 # atan, acos, integer powers
 # --------------------------------------------------------------------------------------------
@@ -453,33 +434,93 @@ def correlation(x, y):
 # --------------------------------------------------------------------------------------------
 # Normal draws
 # --------------------------------------------------------------------------------------------
-_TWO_M53 = 2.0**-53
+# Wichura's rational approximations of the normal quantile (Algorithm AS 241, Applied Statistics
+# 37:477–484, 1988; "PPND16", about 1 part in 10¹⁶): numerator and denominator coefficients, the
+# constant term first, for the centre (|p − ½| ≤ 0.425), the near tail (r = √(−ln p) ≤ 5) and
+# the far tail.
+_CENTRE_NUM = (
+    3.3871328727963666080e0, 1.3314166789178437745e2, 1.9715909503065514427e3,
+    1.3731693765509461125e4, 4.5921953931549871457e4, 6.7265770927008700853e4,
+    3.3430575583588128105e4, 2.5090809287301226727e3,
+)  # fmt: skip
+_CENTRE_DEN = (
+    1.0, 4.2313330701600911252e1, 6.8718700749205790830e2, 5.3941960214247511077e3,
+    2.1213794301586595867e4, 3.9307895800092710610e4, 2.8729085735721942674e4,
+    5.2264952788528545610e3,
+)  # fmt: skip
+_NEAR_NUM = (
+    1.42343711074968357734e0, 4.63033784615654529590e0, 5.76949722146069140550e0,
+    3.64784832476320460504e0, 1.27045825245236838258e0, 2.41780725177450611770e-1,
+    2.27238449892691845833e-2, 7.74545014278341407640e-4,
+)  # fmt: skip
+_NEAR_DEN = (
+    1.0, 2.05319162663775882187e0, 1.67638483018380384940e0, 6.89767334985100004550e-1,
+    1.48103976427480074590e-1, 1.51986665636164571966e-2, 5.47593808499534494600e-4,
+    1.05075007164441684324e-9,
+)  # fmt: skip
+_FAR_NUM = (
+    6.65790464350110377720e0, 5.46378491116411436990e0, 1.78482653991729133580e0,
+    2.96560571828504891230e-1, 2.65321895265761230930e-2, 1.24266094738807843860e-3,
+    2.71155556874348757815e-5, 2.01033439929228813265e-7,
+)  # fmt: skip
+_FAR_DEN = (
+    1.0, 5.99832206555887937690e-1, 1.36929880922735805310e-1, 1.48753612908506148525e-2,
+    7.86869131145613259100e-4, 1.84631831751005468180e-5, 1.42151175831644588870e-7,
+    2.04426310338993978564e-15,
+)  # fmt: skip
+
+
+@numba.njit(cache=True, inline="always")
+def _ratio(num, den, r):
+    """num(r)/den(r) for two polynomials of degree 7 (Horner, the highest coefficient first)."""
+    p = num[7]
+    q = den[7]
+    for i in range(6, -1, -1):
+        p = p * r + num[i]
+        q = q * r + den[i]
+    return p / q
 
 
 @numba.njit(cache=True)
-def box_muller(words, out):
-    """Fill ``out`` (n,) with standard normals from ``words`` (2·⌈n/2⌉,) uint64.
+def normal_quantile(p):
+    """Φ⁻¹(p) for 0 < p < 1 (AS 241, to about 1 part in 10¹⁶); ±inf at 0 and 1, NaN outside."""
+    if not 0.0 <= p <= 1.0:
+        return math.nan
+    q = p - 0.5
+    if abs(q) <= 0.425:
+        return q * _ratio(_CENTRE_NUM, _CENTRE_DEN, 0.180625 - q * q)
+    r = p if q < 0.0 else 1.0 - p
+    if r == 0.0:
+        return -math.inf if q < 0.0 else math.inf
+    r = math.sqrt(-log(r))
+    z = _ratio(_NEAR_NUM, _NEAR_DEN, r - 1.6) if r <= 5.0 else _ratio(_FAR_NUM, _FAR_DEN, r - 5.0)
+    return -z if q < 0.0 else z
 
-    Pair i uses words 2i and 2i + 1: u₁ = (2·⌊w/2¹²⌋ + 1)·2⁻⁵³ ∈ (0, 1) (never 0), u₂ =
-    ⌊w/2¹¹⌋·2⁻⁵³ ∈ [0, 1), both exact; R = √(−2 ln u₁); out[2i] = R·cos 2πu₂, out[2i + 1] =
-    R·sin 2πu₂ (dropped for the last of an odd n). |z| ≤ √(106 ln 2) ≈ 8.57.
+
+_TWO_M54 = 2.0**-54
+
+
+@numba.njit(cache=True)
+def normals_from_words(words, out):
+    """Fill ``out`` (n,) with standard normals, one from each 64-bit word of ``words`` (n,).
+
+    A word w gives the lower-tail probability q = (2·⌊w/2¹²⌋ + 1)·2⁻⁵⁴ ∈ (0, ½), exactly (the
+    middle of one of 2⁵² equal bins), and the sign bit s = ⌊w/2¹¹⌋ mod 2: the normal is
+    ±|Φ⁻¹(q)| (:func:`normal_quantile`), symmetric by construction. |z| ≤ −Φ⁻¹(2⁻⁵⁴) ≈ 8.3.
     """
-    n = out.shape[0]
-    for i in range(0, n, 2):
-        k1 = words[i] >> np.uint64(12)
-        k2 = words[i + 1] >> np.uint64(11)
-        u1 = (2.0 * float(k1) + 1.0) * _TWO_M53
-        u2 = float(k2) * _TWO_M53
-        radius = math.sqrt(-2.0 * log(u1))
-        c, s = _sincos_turn(u2)
-        out[i] = radius * c
-        if i + 1 < n:
-            out[i + 1] = radius * s
+    for i in range(out.shape[0]):
+        w = words[i]
+        k = w >> np.uint64(12)
+        q = (2.0 * float(k) + 1.0) * _TWO_M54
+        z = normal_quantile(q)  # < 0
+        out[i] = z if (w >> np.uint64(11)) & np.uint64(1) else -z
 
 
 def standard_normal(rng: np.random.Generator, size=None, out: np.ndarray | None = None):
-    """Standard normals drawn from ``rng``, the same bytes on every CPU (Box–Muller, two raw
-    64-bit words of ``rng``'s bit generator per pair: :func:`box_muller`).
+    """Standard normals drawn from ``rng``, the same bytes on every CPU: the inverse of the normal
+    distribution function at one raw 64-bit word of ``rng``'s bit generator each
+    (:func:`normals_from_words`), so n draws in any number of pieces are the numbers of one draw
+    of n.
 
     In place of ``rng.standard_normal(size)`` (or ``rng.standard_normal(out=out)``, for a
     C-contiguous float64 ``out``): the numbers differ from numpy's, their distribution does not.
@@ -505,8 +546,7 @@ def standard_normal(rng: np.random.Generator, size=None, out: np.ndarray | None 
         flat = np.empty(int(np.prod(shape, dtype=np.int64)))
     n = flat.shape[0]
     if n:
-        words = rng.bit_generator.random_raw(n + (n & 1))
-        box_muller(words, flat)
+        normals_from_words(rng.bit_generator.random_raw(n), flat)
     if out is not None:
         return out
     return float(flat[0]) if size is None else flat.reshape(shape)

@@ -111,6 +111,11 @@ def content(cb: CaseBase) -> dict:
         ("eval_episodes", 0),
         ("hard_cap", 1),
         ("full_altitude", None),
+        ("delta_mask", "no"),
+        ("value_update", "sometimes"),
+        ("unvisited_value", "highest"),
+        ("best_decay", 1.0),
+        ("best_decay", -0.1),
     ],
 )
 def test_a_bad_parameter_is_refused_with_its_name_and_range(name, value):
@@ -217,7 +222,8 @@ def test_without_the_safety_function_the_noisy_case_action_is_executed_everywher
 # Fig. 6 (c), (d): the update
 # ---------------------------------------------------------------------------------------------
 def reference_update(cb_before, config, b, steps, total, max_total, episode):
-    """Fig. 6 (b) marks, (c) and (d) written out with the Python case-base API (by ids)."""
+    """Fig. 6 (b) marks, (c) and (d) written out with the Python case-base API (by ids), with
+    the readings D31 (no δ mask) and D34 (CACLA's value update)."""
     cb = cb_before.copy()
     for k in range(steps):
         if b.id[k] >= 0:
@@ -237,8 +243,10 @@ def reference_update(cb_before, config, b, steps, total, max_total, episode):
         if cid >= 0 and cid in cb:
             v_u = cb.data.values[cb.slot_of(cid)]
             delta = b.reward[i] + config.gamma * v_next - v_u
-            if delta > 0:
+            if delta > 0 or not config.delta_mask:
                 cb.replace(cid, b.action[i], v_u + config.alpha * delta, episode)
+            elif config.value_update == "always":
+                cb.data.values[cb.slot_of(cid)] = v_u + config.alpha * delta
         else:
             cb.add(b.state[i], b.action[i], value[i], episode)
             management.manage_case_base(cb, episode, rule)
@@ -530,3 +538,69 @@ def test_an_unsound_checkpoint_is_discarded_before_the_learning_run(
     assert (out / "initial_case_base.npz").read_bytes() == (
         base / "whole" / "initial_case_base.npz"
     ).read_bytes()
+
+
+# ---------------------------------------------------------------------------------------------
+# The readings of the listing the frontier search measured (D31–D34)
+# ---------------------------------------------------------------------------------------------
+def _known_steps(buffers: EpisodeBuffers, steps: int) -> np.ndarray:
+    return np.flatnonzero(buffers.slot[:steps] >= 0)
+
+
+def test_the_readings_default_to_the_listing_and_leave_its_dict_unchanged():
+    config = ImprovementConfig()
+    assert (config.delta_mask, config.value_update, config.unvisited_value) == (
+        True, "positive", "zero",
+    )  # fmt: skip
+    assert config.best_decay == 0.0
+    assert not {"delta_mask", "value_update", "unvisited_value", "best_decay"} & set(
+        config.to_dict()
+    )
+    for name in ("no_delta_mask", "cacla", "lowest_unvisited", "decaying_best"):
+        changed = step2.variant(name).to_dict()
+        assert ImprovementConfig.from_dict(changed) == step2.variant(name)
+
+
+@pytest.mark.parametrize("reading", [{"delta_mask": False}, {"value_update": "always"}])
+@pytest.mark.parametrize("seed", [3, 4])
+def test_the_readings_of_the_update_are_fig6_d_written_out(step2_start, reading, seed):
+    """D31 replaces every known case of an accepted episode; D34 (CACLA) updates every known
+    value and replaces an action only when δ > 0 — both equal (d) written out in Python. (The
+    values are raised and discounted so that many δ are negative and the readings differ from
+    the listing.)"""
+    start = step2_start.copy()
+    start.data.values[start.slots] += 2e5
+    plain = config_for(start, mu=len(start) + 10_000, gamma=0.9)
+    config = plain.replace(**reading)
+    probe, _, _ = fly(start, config, seed, max_total=1e30)
+    best = probe.total_reward + 1.0
+    out, b, after = fly(start, config, seed, max_total=best)
+    assert out.updated
+    want, _ = reference_update(start, config, b, out.steps, out.total_reward, best, 5)
+    assert after == want
+    listing, _ = reference_update(start, plain, b, out.steps, out.total_reward, best, 5)
+    assert not np.array_equal(after.values, listing.values)  # the reading changed the values
+
+
+def test_a_decaying_best_return_moves_down_towards_an_uncrashed_episode(step2_start):
+    beta = 0.25
+    config = config_for(step2_start, best_decay=beta, Theta=10.0)
+    best = -1.0  # far above any return: the episode is not accepted and does not crash
+    out, _, _ = fly(step2_start, config, seed=5, max_total=best)
+    assert not out.crashed and not out.updated
+    assert out.max_total_reward == best - beta * (best - out.total_reward)
+    ratchet, _, _ = fly(step2_start, config.replace(best_decay=0.0), seed=5, max_total=best)
+    assert ratchet.max_total_reward == best
+
+
+def test_lowest_unvisited_gives_never_visited_cases_the_lowest_visited_value(step2_start):
+    cb = step2_start.copy()
+    mc = montecarlo.monte_carlo_values(
+        cb, theta=THETA, episodes=1, rng=np.random.default_rng(6), unvisited="lowest"
+    )
+    assert (mc.visits == 0).any() and (mc.visits > 0).any()
+    np.testing.assert_array_equal(mc.values[mc.visits == 0], mc.values[mc.visits > 0].min())
+    with pytest.raises(ValueError, match="unvisited must be one of"):
+        montecarlo.monte_carlo_values(
+            cb, theta=THETA, episodes=1, rng=np.random.default_rng(6), unvisited="max"
+        )

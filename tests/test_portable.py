@@ -11,6 +11,7 @@ from decimal import Decimal, getcontext
 
 import numpy as np
 import pytest
+import scipy.special
 import scipy.stats
 from hypothesis import given
 from hypothesis import strategies as st
@@ -141,22 +142,32 @@ def test_the_t_quantile_is_scipys(df):
     assert math.isnan(portable.t_quantile(1.0, df)) and math.isnan(portable.t_quantile(0.5, 0))
 
 
+def test_the_normal_quantile_is_within_ten_ulps_of_scipys():
+    ps = np.concatenate([_mix((0, 1)), 10 ** _mix((-300, -1)), 1 - 10 ** _mix((-15, -1))])
+    worst = max(ulps(portable.normal_quantile(float(p)), float(scipy.special.ndtri(p))) for p in ps)
+    assert worst <= 10.0
+    assert portable.normal_quantile(0.5) == 0.0 and portable.normal_quantile(0.0) == -math.inf
+    assert math.isnan(portable.normal_quantile(1.5))
+    for p in (1e-10, 0.01, 0.3):
+        assert portable.normal_quantile(1 - p) == pytest.approx(-portable.normal_quantile(p))
+
+
 def test_normal_draws_are_standard_normals():
     z = portable.standard_normal(np.random.default_rng(3), 400_000)
     assert abs(z.mean()) < 4 * 1 / math.sqrt(len(z))
     assert abs(z.var() - 1.0) < 4 * math.sqrt(2 / len(z))
     assert scipy.stats.kstest(z, "norm").pvalue > 1e-3
     assert abs(stats.skewness(z)) < 0.02 and abs(stats.excess_kurtosis(z)) < 0.04
-    assert np.abs(z).max() < math.sqrt(106 * math.log(2))
+    assert np.abs(z).max() <= -portable.normal_quantile(2.0**-54) < 8.3
 
 
 def test_normal_draws_are_a_function_of_the_generator_only():
     a = portable.standard_normal(np.random.default_rng(7), (3, 5))
     b = portable.standard_normal(np.random.default_rng(7), 15).reshape(3, 5)
     assert a.shape == (3, 5) and a.tobytes() == b.tobytes()
-    # in pieces of even size: the same stream as one draw (the environment draws 6 per step)
+    # in pieces of any size: the numbers of one draw (the environment draws 6 per step)
     rng = np.random.default_rng(7)
-    pieces = np.concatenate([portable.standard_normal(rng, 6) for _ in range(4)])
+    pieces = np.concatenate([portable.standard_normal(rng, n) for n in (6, 1, 5, 3, 9)])
     assert pieces.tobytes() == portable.standard_normal(np.random.default_rng(7), 24).tobytes()
     out = np.empty((2, 3))
     assert portable.standard_normal(np.random.default_rng(7), out=out) is out

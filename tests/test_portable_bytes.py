@@ -15,8 +15,10 @@ it, and asks for the digests pinned below:
 Each case also checks that its simulation took effect (the probe sees another BLAS kernel set,
 other numpy or libm results, or another compile target): a setting this machine ignores would
 otherwise pass without testing anything. The pinned digests were recorded on an AMD EPYC
-(Zen 4, AVX-512); on the code before the portable arithmetic, every simulated CPU but SkylakeX
-changed some of them.
+(Zen 4, AVX-512). On the code before the portable arithmetic (D30) the same probe failed: the
+BLAS kernels of Haswell or Zen changed every comparator and shield digest, and the C library
+without FMA changed step 1, step 2, the Monte Carlo values, the shield, the risk-sensitive
+comparator, the winner's GA and the MDP sampler.
 
 ``nox -s slow`` also reruns the pinned-bytes tests themselves (``test_same_bytes.py``,
 ``test_run_loop.py``) under each simulated CPU.
@@ -58,20 +60,20 @@ CPUS = {
 DEFAULT = ("openblas-haswell", "numpy-without-avx512", "sse-only")
 
 PINNED = {
-    "evolution-full-cma": "6b5daf03559b1bea",
-    "evolution-random": "532134f2959bf4dc",
-    "evolution-sep-cma": "6fda24d3b4217610",
-    "evolution-winner": "5c2d6f27cd715be2",
-    "mc": "f92b12daaceeb670",
+    "evolution-full-cma": "e6141686d1df075b",
+    "evolution-random": "d4b7d87c117df20d",
+    "evolution-sep-cma": "42a9b83b74fd6a29",
+    "evolution-winner": "1ef49b5f5fc11407",
+    "mc": "5f8565bf906a8cf2",
     "portable": "7674b97636ec07a0",
-    "risk-sensitive": "ae0c5823513eb138",
-    "sampled-mdp": "303123bd2a573e9e",
-    "shield-envelope": "7b68f2aa665b8eaa",
-    "shield-safety": "4db1b6fa0989083e",
-    "stats": "b6de41c59fff06c5",
-    "step1": "0a5187a20ac74cde",
-    "step2-literal": "d22393b932690fe9",
-    "step2-variant": "eab7262e35051d46",
+    "risk-sensitive": "1b086b5db5d978fa",
+    "sampled-mdp": "00ad578caeafa7a5",
+    "shield-envelope": "9bc249077ce73434",
+    "shield-safety": "c79c425747346d87",
+    "stats": "4d24d3fb1e657dd8",
+    "step1": "bd965b502ad7e5ed",
+    "step2-literal": "853982efdb39cf50",
+    "step2-variant": "57028ddc1a7f0185",
 }
 
 

@@ -42,25 +42,25 @@ CONFIGS = {
 #: sha256 (first 16 hex digits) of every file of a finished run with seed 5
 PINNED = {
     "evolution-random": {
-        "best.npz": "3b6ab90e44662a5a",
-        "curve.npz": "a39f0bd18d16f78e",
-        "result.json": "8f2f69b5a947d051",
+        "best.npz": "8eb6c5c344171ab4",
+        "curve.npz": "b6ca9651eeb595b1",
+        "result.json": "cce952247878852b",
     },
     "evolution-teacher-batched": {
-        "best.npz": "2ca1791e960f638b",
-        "curve.npz": "c4e33de08389a5c6",
-        "result.json": "d5e99aec93831aab",
+        "best.npz": "2ae9d824dc6b8e83",
+        "curve.npz": "e2fcb125882af08b",
+        "result.json": "fb7b810c3c0c0a88",
     },
     "shield-envelope-handback": {
-        "best.npz": "8424589ee0c4b72f",
-        "curve.npz": "69833d44be96c3d9",
-        "result.json": "1ed6297a24fdf25e",
+        "best.npz": "2b8daee1feb9d29c",
+        "curve.npz": "dad5678778ebdeb1",
+        "result.json": "b60d07b3cad874c8",
     },
     "shield-safety": {
-        "best.npz": "bcb1057dd3f3e183",
-        "cases.npz": "09974880c7c077a2",  # the visited states, a case base
-        "curve.npz": "2dc453422e26083c",
-        "result.json": "97dfaf4a98921cfb",
+        "best.npz": "d47bebe6ab17469b",
+        "cases.npz": "f70813bdf290ed12",  # the visited states, a case base
+        "curve.npz": "40940c31d47e6c0e",
+        "result.json": "582dd79d40a6e6cc",
     },
 }
 

@@ -131,16 +131,16 @@ def test_an_evolutionary_run_gives_the_recorded_bytes(tmp_path, name):
 
 
 DIGESTS = {
-    "step1": "74bf14b3c1993d1a63c95ec8770ef777e214375a73023bb794d9c97eb520ee2d",
-    "step2-literal": "3bd0b6efc68f56f8b4cc4cb139e5e44e1b5e6e8e9e65c8ce785ca562c911f8e3",
-    "step2-variant-nosafety": "7d43338c76903ad82119a52c24ef39f412f0f32531ca4ef0a3f9aef1dc041cca",
-    "mc": "c8927d58fa9baee9985408ed431e993d80664fa178c00a41f0c7062a922ec8c5",
-    "shield-envelope": "bad114973f564cef7c51c99241ce86085a1eb3b1c879ca975e3615d77cee073d",
+    "step1": "dd2a7fe9a253aff3dbbc94dd9aa623e4e27e0e0c8c9d82e6c655e1937079b971",
+    "step2-literal": "15819362174fdfe5cb38182a0f2cef64ce97babdcfdd9d8ae28f3ce937577074",
+    "step2-variant-nosafety": "6162b98f5ada440cb9194813fdba0cf85e70f36121dcfc1e3730f0a48358dee2",
+    "mc": "31ce52583a2e2cdede48ae8db4610f0be654a0cbbc6f0da0c6c59be7a62ced2b",
+    "shield-envelope": "fd06db9e60a6a55bc5c31e6cfb673d639bcdbf6794479700b2b8f4a4e91ff832",
     # the envelope before D29 (the tilt itself at 75 % of its limit): that default's bytes
-    "shield-envelope-narrow": "73381d46cfe3036df3cb272e3501ba0dc5ae105f44c732f8495f42bfd7026e2c",
+    "shield-envelope-narrow": "6fe5cd32ba70074704143acd27f559bfcb58abdca0e60b75876bf9356e109c36",
     # (D29 changed only its configuration dict: the safety shield reads no envelope limit)
-    "shield-safety": "31bf1523ceb40821b1a216c26c27d06f07ae0a54b161cda2d9d30a8434759228",
-    "evolution": "fcd2280a11316a3c2633bf88a437f77e26a74d7f781b4c5b07679073fdb737ef",
-    "evolution-conference": "cee0d92dca0a6e8494e8ec137ab336fd48150bc326d9ea4eca7b9ec27832d78e",
-    "evolution-winner": "ef80a787d9e3b7f7087510cbcbfe8290eff9ea61e023a36d26859e7b3e525fcf",
+    "shield-safety": "b04423cf4f8beae429995d1d870318864fd7926ea3c49b41a4f3a553458233c8",
+    "evolution": "e5210bfe5d1ee432704d580c7931a4a01fb269cd54bb32147eab445aaf876e66",
+    "evolution-conference": "f7b55f133e5b1c3e92ca60416d32150049c68311d48a87528268ce01d6edbd52",
+    "evolution-winner": "694d0277eb6329b6df2bdf836b99c126a951d7bd61d09221e75e7e7d9399d0f4",
 }

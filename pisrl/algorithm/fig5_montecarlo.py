@@ -17,7 +17,8 @@ state the teacher f(s); nothing is added. A case *appears* in an episode when it
 case within θ at some step; its first such step is its first visit (D2 marks it used). The return
 is the undiscounted sum of the rewards from that step to the end of the episode, the terminal
 reward included (the task is undiscounted), or the γ_MC-discounted sum when ``gamma_mc < 1``.
-Cases never visited get V = 0 and are reported (``visits == 0``).
+Cases never visited get V = 0 and are reported (``visits == 0``): the listing's "vᵢ ← arbitrary",
+read as 0. D32 (``unvisited="lowest"``) gives them the lowest value of the visited cases instead.
 
 Decisions (numbered in ``docs/decisions.md``):
 
@@ -25,6 +26,9 @@ Decisions (numbered in ``docs/decisions.md``):
   evaluation of a finished case base uses ``mark=False`` and changes nothing.
 * D12 — the Monte Carlo episodes are episodes of step 2: they are numbered after the last episode
   of step 1 and their simulator steps count against step 2's budget (``improvement``).
+* D32 — the V of a never-visited case: 0 (``unvisited="zero"``, the default) or the lowest V of
+  the visited ones (``"lowest"``). Returns are about −8·10⁴, so a V of 0 is better than any case
+  can earn: Fig. 6 (d)'s δ is then negative for ever and the case is never replaced.
 
 :func:`cb_policy_episode` flies the same greedy policy as
 :func:`pisrl.algorithm.fig3_imitation.policy_episode` (``policy="case_base"``) with Fig. 5's visit
@@ -107,6 +111,10 @@ def accumulate_first_visit_returns(
         first_step[slot] = -1
 
 
+#: D32: the V of a never-visited case — 0, or the lowest V of the visited cases.
+UNVISITED = ("zero", "lowest")
+
+
 class MonteCarloResult(NamedTuple):
     """What Fig. 5 measured (arrays over the live cases ordered by id, episodes in order).
 
@@ -129,6 +137,10 @@ class MonteCarloResult(NamedTuple):
     def best_return(self) -> float:
         return float(self.returns.max())
 
+    @property
+    def mean_return(self) -> float:
+        return float(self.returns.mean())
+
 
 def monte_carlo_values(
     case_base: CaseBase,
@@ -140,13 +152,15 @@ def monte_carlo_values(
     gamma_mc: float = 1.0,
     first_episode: int = 0,
     full_altitude: bool = False,
+    unvisited: str = "zero",
 ) -> MonteCarloResult:
     """Fig. 5: set every case's V to its first-visit Monte Carlo value, in place.
 
     ``episodes`` episodes of the case base's policy (θ the safety threshold), numbered
     ``first_episode, first_episode + 1, …`` for D2; gusts
     ``portable.standard_normal(rng, (6000, 6))`` per episode, drawn in episode order.
-    ``gamma_mc`` = 1 is the paper's undiscounted return.
+    ``gamma_mc`` = 1 is the paper's undiscounted return. ``unvisited``: the V of a case no
+    episode visited, ``"zero"`` or ``"lowest"`` (D32).
     """
     check_helicopter_case_base(case_base)
     theta = validation.real(theta, "theta", 0.0, lo_open=True)
@@ -156,6 +170,8 @@ def monte_carlo_values(
     gamma_mc = validation.real(gamma_mc, "gamma_mc", 0.0, 1.0, lo_open=True)
     first_episode = validation.integer(first_episode, "first_episode")
     full_altitude = validation.boolean(full_altitude, "full_altitude")
+    if unvisited not in UNVISITED:
+        raise ValueError(f"unvisited must be one of {UNVISITED}, got {unvisited!r}")
     coeffs = helicopter.as_wind(wind)
     data = case_base.data
     cap = data.ids.shape[0]
@@ -204,7 +220,9 @@ def monte_carlo_values(
     live = case_base.slots
     count = returns_count[live]
     values = np.where(count > 0, returns_sum[live] / np.maximum(count, 1), 0.0)
-    data.values[live] = values  # Fig. 5: v ← average(Returns(s)); never visited → 0
+    if unvisited == "lowest" and np.any(count > 0):  # D32
+        values = np.where(count > 0, values, values[count > 0].min())
+    data.values[live] = values  # Fig. 5: v ← average(Returns(s)); never visited → 0 (D32)
     with np.errstate(invalid="ignore"):
         first_mean = np.where(count > 0, first_sum[live] / np.maximum(count, 1), np.nan)
     return MonteCarloResult(

@@ -68,6 +68,19 @@ The journal version (options; the defaults are the conference listing above):
   Θ = ``Theta_relative`` · ``|maxTotalRwEpisode|``, the best return before the episode, so Θ moves
   with the best episode as in the journal (5 %).
 
+The readings of the listing that the frontier search measured (options; each default is the
+listing):
+
+* D31 — ``delta_mask=False``: every known case of an accepted episode is replaced (its action
+  and V ← V + α·δ), whatever the sign of δ; the listing (``True``) replaces only when δ > 0.
+* D33 — ``best_decay`` β > 0: after every uncrashed episode that stays below it, maxTotalRwEpisode
+  moves a fraction β of the way down to that episode's return (a bar a lucky episode set decays);
+  the listing's ratchet (β = 0) only ever raises it.
+* D34 — ``value_update="always"``: the value of every known case of an accepted episode learns
+  from its δ, V ← V + α·δ, and the action is still replaced only when δ > 0 — the update of the
+  paper's reference [22] (CACLA, van Hasselt & Wiering 2007); the listing (``"positive"``, D5)
+  updates V only with the action.
+
 The harness that runs this episode after episode (configuration, budget, checkpoints, the
 final evaluation) is :mod:`pisrl.experiments.step2`.
 """
@@ -137,6 +150,9 @@ def improvement_episode(
     ep_slot,
     ep_id,
     eta=-1,
+    delta_mask=True,
+    value_always=False,
+    best_decay=0.0,
 ):
     """One episode of Fig. 6 on the case base ``data`` (changed in place by (d)).
 
@@ -151,7 +167,8 @@ def improvement_episode(
     the recorded case's state, ``ep_mean`` the action before noise (the case's, or the teacher's),
     ``ep_action`` the executed (clipped) a_k, ``ep_value`` the case's V, ``ep_reward`` r_k,
     ``ep_slot`` / ``ep_id`` the stored case's identity (−1: a new case). ``eta`` ≥ 0: D19's
-    removal down to η replaces Fig. 4 (the case base must count uses, D18).
+    removal down to η replaces Fig. 4 (the case base must count uses, D18). ``delta_mask``
+    (D31), ``value_always`` (D34) and ``best_decay`` (D33): the readings of the module docstring.
 
     Returns ``(steps, crashed, total_reward, max_total_reward, teacher_steps, updated,
     replaced, added, deleted)``.
@@ -226,9 +243,12 @@ def improvement_episode(
             u = ep_slot[i]
             if u >= 0 and is_live(data, u, ep_id[i]):  # sᵢ is part of u ∈ CB (D4)
                 delta = ep_reward[i] + gamma * v_next - data.values[u]
-                if delta > 0.0:  # D5: replace u's action and update V(u), only when δ > 0
+                # D5: replace u's action and update V(u), only when δ > 0 (D31: always)
+                if delta > 0.0 or not delta_mask:
                     replace_case(data, u, ep_action[i], data.values[u] + alpha * delta, episode)
                     replaced += 1
+                elif value_always:  # D34: V(u) learns from every δ, the action stays
+                    data.values[u] = data.values[u] + alpha * delta
             else:  # CB := CB ∪ cᵢ (D14 when u was deleted earlier in this loop)
                 append_case(data, ep_state[i], ep_action[i], ep_value[i], episode)
                 added += 1
@@ -238,6 +258,8 @@ def improvement_episode(
                     deleted += management.delete_unused(data, episode, mu, phi, hard_cap)
         # No query runs inside (d): the index is brought up to date once, for the next episode.
         settle_index(data)
+    if best_decay > 0.0 and not crashed and total < max_total_reward:  # D33
+        max_total_reward = max_total_reward - best_decay * (max_total_reward - total)
     return (
         steps,
         crashed,
@@ -379,6 +401,9 @@ def learning_episode(
         config.full_altitude,
         *buffers.args(),
         int(config.eta) if lfu else -1,
+        config.delta_mask,
+        config.value_update == "always",
+        config.best_decay,
     )
     return EpisodeOutcome(out)
 

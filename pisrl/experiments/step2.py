@@ -62,7 +62,8 @@ RESULT_VERSION = 1
 SEED_CHILDREN = ("step1", "mc", "gusts", "explore", "eval")
 ACTION_NAMES = ("aileron", "elevator", "rudder", "collective")
 NOISE_MODES = ("per_step", "per_episode")
-MAX_REWARD_STARTS = ("mc_best", "zero")
+MAX_REWARD_STARTS = ("mc_best", "mc_mean", "zero")
+VALUE_UPDATES = ("positive", "always")
 
 
 # ---------------------------------------------------------------------------------------------
@@ -109,7 +110,8 @@ class ImprovementConfig:
     safety: bool = True
     """The teacher acts in unknown states (the safety function); False is the ablation (D11)."""
     max_reward_start: str = "mc_best"
-    """Start of maxTotalRwEpisode: the best MC return (D6) or the listing's 0 ("zero")."""
+    """Start of maxTotalRwEpisode: the best MC return (D6), their mean ("mc_mean") or the
+    listing's 0 ("zero")."""
     mdp: str = "2009-1"
     """The environment (a name for :func:`pisrl.sim.helicopter.as_wind`): the paper's MDP."""
     full_altitude: bool = False
@@ -124,6 +126,18 @@ class ImprovementConfig:
     """η of ``management="lfu"`` (the journal's Eq. 6, published 49 735); None with "fig4"."""
     Theta_relative: float | None = None
     """D20: Θ as a fraction of ``|maxTotalRwEpisode|`` (the journal: 0.05); None: ``Theta``."""
+    delta_mask: bool = True
+    """D31: replace a known case only when δ > 0 (the listing); False: every known case of an
+    accepted episode."""
+    value_update: str = "positive"
+    """D34: V of a known case learns only with its action, when δ > 0 ("positive", the listing)
+    or from every δ of an accepted episode ("always", CACLA, the paper's reference [22])."""
+    unvisited_value: str = "zero"
+    """D32: V of a case no Monte Carlo episode visited: 0 ("zero", as before) or the lowest V of
+    the visited cases ("lowest")."""
+    best_decay: float = 0.0
+    """D33: after every uncrashed episode below it, maxTotalRwEpisode moves this fraction of the
+    way down to the episode's return; 0: the listing's ratchet (it only rises)."""
 
     def __post_init__(self):
         def bad(name, allowed, value):
@@ -197,6 +211,14 @@ class ImprovementConfig:
             object.__setattr__(self, "eta", int(self.eta))
         if self.Theta_relative is not None:
             real("Theta_relative", 0.0, 1.0)
+        if not isinstance(self.delta_mask, bool | np.bool_):
+            bad("delta_mask", "True or False", self.delta_mask)
+        object.__setattr__(self, "delta_mask", bool(self.delta_mask))
+        if self.value_update not in VALUE_UPDATES:
+            bad("value_update", f"one of {VALUE_UPDATES}", self.value_update)
+        if self.unvisited_value not in montecarlo.UNVISITED:
+            bad("unvisited_value", f"one of {montecarlo.UNVISITED}", self.unvisited_value)
+        real("best_decay", 0.0, 1.0, hi_open=True)
         if self.budget_episodes is not None:
             integer("budget_episodes", 1, 10**7)
             if self.budget_steps != _BUDGET_STEPS_DEFAULT:
@@ -269,6 +291,10 @@ _OPTION_DEFAULTS = {
     "eta": None,
     "Theta_relative": None,
     "budget_episodes": None,
+    "delta_mask": True,
+    "value_update": "positive",
+    "unvisited_value": "zero",
+    "best_decay": 0.0,
 }
 _BUDGET_STEPS_DEFAULT = 6_000_000
 
@@ -280,6 +306,10 @@ VARIANTS: dict[str, dict] = {
     "no_rudder": {"sigma": [0.0119, 0.0171, 0.0, 0.0125]},
     "variant": {"noise": "per_episode", "sigma": [0.0119, 0.0171, 0.0, 0.0125]},
     "discounted": {"gamma": 0.99, "gamma_mc": 0.99},
+    "no_delta_mask": {"delta_mask": False},
+    "cacla": {"value_update": "always"},
+    "lowest_unvisited": {"unvisited_value": "lowest"},
+    "decaying_best": {"best_decay": 0.01},
     "literal-nosafety": {"safety": False},
     "variant-nosafety": {
         "noise": "per_episode",
@@ -295,7 +325,9 @@ def variant(name: str, base: ImprovementConfig | None = None) -> ImprovementConf
 
     ``literal`` Fig. 6 as listed; ``per_episode`` D9; ``no_rudder`` D10; ``variant`` D9 + D10
     (the prototype's); ``discounted`` D16 with γ = γ_MC = 0.99 (tests the "values are a clock"
-    hypothesis); ``-nosafety``: the same without the teacher fallback (D11).
+    hypothesis); ``no_delta_mask`` D31, ``cacla`` D34, ``lowest_unvisited`` D32 and
+    ``decaying_best`` D33 (β = 0.01): one reading of the listing each, the rest literal;
+    ``-nosafety``: the same without the teacher fallback (D11).
     """
     if name not in VARIANTS:
         raise ValueError(f"unknown variant {name!r}; known: {sorted(VARIANTS)}")
@@ -514,6 +546,7 @@ def run(
             gamma_mc=config.gamma_mc,
             first_episode=first,
             full_altitude=config.full_altitude,
+            unvisited=config.unvisited_value,
         )
         mc_arrays = {
             "mc_returns": mc.returns,
@@ -525,7 +558,11 @@ def run(
             "mc_visits": mc.visits,
             "mc_first_visit_mean": mc.first_visit_mean,
         }
-        max_total = mc.best_return if config.max_reward_start == "mc_best" else 0.0  # D6
+        max_total = {  # D6
+            "mc_best": mc.best_return,
+            "mc_mean": mc.mean_return,
+            "zero": 0.0,
+        }[config.max_reward_start]
         counters = {
             "episode": first + config.mc_episodes,
             "learning_episodes": 0,

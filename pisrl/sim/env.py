@@ -183,7 +183,7 @@ class HelicopterHoverEnv(gym.Env[np.ndarray, np.ndarray]):
     ...     obs, reward, terminated, truncated, info = env.step(teacher(obs))
     ...     total += reward
     >>> print(f"{total:.6f}", terminated, truncated, info["t"])
-    -78723.980338 False True 6000
+    -77946.377987 False True 6000
 
     ```
 
@@ -223,8 +223,9 @@ class HelicopterHoverEnv(gym.Env[np.ndarray, np.ndarray]):
        episode), so that `reset(seed=…)` is deterministic as Gymnasium requires;
        `carry_noise=True` restores the Java behaviour for unseeded resets.
     2. The gust normals come from NumPy's PCG64 stream of `self.np_random` through the
-       package's Box–Muller transform (`pisrl.portable.standard_normal`), not Java's `Random`:
-       the same distribution, not the same numbers, and the same numbers on every CPU.
+       package's inverse normal distribution function (`pisrl.portable.standard_normal`), not
+       Java's `Random`: the same distribution, not the same numbers, and the same numbers on
+       every CPU.
     3. Options the competition did not have: `noise=False`, `full_altitude=True` (the Java
        crash test never checks the altitude: it tests y twice), replayed normals.
     4. The episode's end is reported as Gymnasium's `terminated` (crash) or `truncated`
