@@ -21,39 +21,12 @@ import sys
 from pathlib import Path
 
 import numpy as np
-
-
-def _digest_arrays(h, name: str, arr) -> None:
-    arr = np.ascontiguousarray(arr)
-    h.update(name.encode())
-    h.update(str(arr.dtype).encode() + str(arr.shape).encode())
-    h.update(arr.tobytes())
+from digests import array_digest
+from digests import folder_digest as full_digest
 
 
 def folder_digest(folder: Path) -> str:
-    """Every array of every ``.npz`` and every ``result.json`` under ``folder`` (timings and
-    checkpoints left out), in path order."""
-
-    def clean(x):
-        if isinstance(x, dict):
-            return {k: clean(v) for k, v in x.items() if "wall" not in k and "time" not in k}
-        if isinstance(x, list):
-            return [clean(v) for v in x]
-        return x
-
-    h = hashlib.sha256()
-    for path in sorted(folder.rglob("*")):
-        rel = path.relative_to(folder).as_posix()
-        if "checkpoint" in rel or not path.is_file():
-            continue
-        if path.suffix == ".npz":
-            with np.load(path, allow_pickle=False) as z:
-                for k in sorted(z.files):
-                    _digest_arrays(h, f"{rel}:{k}", z[k])
-        elif path.name == "result.json":
-            h.update(rel.encode())
-            h.update(json.dumps(clean(json.loads(path.read_text())), sort_keys=True).encode())
-    return h.hexdigest()[:16]
+    return full_digest(folder)[:16]
 
 
 def probe() -> dict:
@@ -106,7 +79,7 @@ def digests(out: Path) -> dict:
     mc = montecarlo.monte_carlo_values(cb, theta=0.3, episodes=2, rng=np.random.default_rng(8))
     h = hashlib.sha256()
     for name, arr in mc._asdict().items():
-        _digest_arrays(h, name, np.asarray(arr))
+        array_digest(h, name, np.asarray(arr))
     d["mc"] = h.hexdigest()[:16]
     small = {"budget_steps": 12_000, "episode_steps": 600, "eval_episodes": 2, "final_episodes": 4}
     for name, config in {
@@ -126,7 +99,7 @@ def digests(out: Path) -> dict:
     wind = mdps.sample_mdp(np.random.default_rng(11), 2009)
     flight = helicopter.rollout_seeded("baseline", wind, np.random.default_rng(12), 3000)
     h = hashlib.sha256(np.asarray(wind.params).tobytes())
-    _digest_arrays(h, "rewards", flight.rewards)
+    array_digest(h, "rewards", flight.rewards)
     d["sampled-mdp"] = h.hexdigest()[:16]
     from pisrl import portable
 

@@ -73,7 +73,7 @@ def teacher_run(tmp_path_factory):
 @pytest.mark.parametrize(
     ("field", "value", "message"),
     [
-        ("mdp", "2009-10", "mdp must be one of"),
+        ("mdp", "2009-10", "EvolutionConfig.mdp: MDP index must be in"),
         ("start", "scratch", "start must be one of"),
         ("structure", "dense", "structure must be None or one of"),
         ("hidden", -1, r"hidden must be in \[0, 64\]"),

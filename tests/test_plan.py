@@ -5,7 +5,9 @@ import pytest
 from pisrl.experiments import replicate
 
 
-@pytest.mark.parametrize("profile", sorted(set(replicate.PROFILES) - {"search"}))
+@pytest.mark.parametrize(
+    "profile", sorted(set(replicate.PROFILES) - set(replicate.SEARCH_PROFILES))
+)
 def test_every_learner_has_units_in_every_profile(profile):
     units = replicate.plan_units(replicate.PROFILES[profile], replicate.ROOT_SEED)
     kinds = {u.kind for u in units}
@@ -15,9 +17,11 @@ def test_every_learner_has_units_in_every_profile(profile):
     assert all(u.inputs and u.inputs[0].startswith("step1/") for u in step2)
 
 
-def test_the_search_profile_plans_its_first_stage_only_without_results():
-    units = replicate.plan_units(replicate.PROFILES["search"], replicate.ROOT_SEED)
-    assert units and all(u.name.startswith("search/s0/") and u.kind == "step2" for u in units)
+@pytest.mark.parametrize("profile", replicate.SEARCH_PROFILES)
+def test_a_search_profile_plans_no_unit_its_study_runs_trials(profile):
+    # the study's trials are not units (their number and order are the sampler's); only the
+    # validation of the finished study is (planned by pisrl.experiments.search.search_state)
+    assert replicate.plan_units(replicate.PROFILES[profile], replicate.ROOT_SEED) == []
 
 
 @pytest.mark.parametrize(

@@ -69,11 +69,11 @@ PINNED = {
     "risk-sensitive": "1b086b5db5d978fa",
     "sampled-mdp": "00ad578caeafa7a5",
     "shield-envelope": "9bc249077ce73434",
-    "shield-safety": "c79c425747346d87",
+    "shield-safety": "7fa50eecf9d10bbc",
     "stats": "4d24d3fb1e657dd8",
-    "step1": "bd965b502ad7e5ed",
-    "step2-literal": "853982efdb39cf50",
-    "step2-variant": "57028ddc1a7f0185",
+    "step1": "dd2a7fe9a253aff3",
+    "step2-literal": "e2e013cc5908936c",
+    "step2-variant": "4fd8f1e431f4e5ab",
 }
 
 

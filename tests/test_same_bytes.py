@@ -15,6 +15,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from digests import array_digest as _array_digest
+from digests import folder_digest
 
 from pisrl.algorithm import fig5_montecarlo as montecarlo
 from pisrl.algorithm.casebase import CaseBase
@@ -22,41 +24,6 @@ from pisrl.comparators import evolution as ev
 from pisrl.comparators import shield as sh
 from pisrl.experiments import step1 as imitation
 from pisrl.experiments import step2 as improvement
-
-_SKIP_KEYS = ("wall", "time")  # timings are state, not results
-
-
-def _array_digest(h, name: str, arr: np.ndarray) -> None:
-    h.update(name.encode())
-    h.update(str(arr.dtype).encode())
-    h.update(str(arr.shape).encode())
-    h.update(np.ascontiguousarray(arr).tobytes())
-
-
-def _clean(x):
-    if isinstance(x, dict):
-        return {k: _clean(v) for k, v in x.items() if not any(s in k for s in _SKIP_KEYS)}
-    if isinstance(x, list):
-        return [_clean(v) for v in x]
-    return x
-
-
-def folder_digest(folder: Path) -> str:
-    """SHA-256 over every array of every ``.npz`` and every ``result.json`` under ``folder``
-    (timing fields left out), in path order; checkpoints and the pipeline's state excluded."""
-    h = hashlib.sha256()
-    for path in sorted(folder.rglob("*")):
-        rel = path.relative_to(folder).as_posix()
-        if "checkpoint" in rel or not path.is_file():
-            continue
-        if path.suffix == ".npz":
-            with np.load(path, allow_pickle=False) as z:
-                for k in sorted(z.files):
-                    _array_digest(h, f"{rel}:{k}", z[k])
-        elif path.name == "result.json":
-            h.update(rel.encode())
-            h.update(json.dumps(_clean(json.loads(path.read_text())), sort_keys=True).encode())
-    return h.hexdigest()
 
 
 def _check(key: str, digest: str) -> None:

@@ -1,66 +1,91 @@
-"""The frontier search: its seeds, its deterministic choices, and a saved choice that runs."""
+"""The frontier search: its space holds every published value, its seeds are its own, its study
+resumes and runs with several workers, and its record chooses one configuration per budget."""
 
 from __future__ import annotations
 
-import hashlib
 import json
-import random
+import math
 
 import numpy as np
+import optuna
 import pytest
 
 from pisrl.algorithm import fig3_imitation as imitation
-from pisrl.experiments import replicate, search, step2
+from pisrl.experiments import replicate, search, step2, storage
+from pisrl.experiments.search import space, study
 from pisrl.experiments.step2 import ImprovementConfig
 
 ROOT = replicate.ROOT_SEED
 
 
-def fake_result(name: str, *, crashes: int | None = None, ratio: float | None = None) -> dict:
-    """A step-2 result.json with a cost ratio and crashes that are a function of the name."""
-    h = int.from_bytes(hashlib.sha256(name.encode()).digest()[:8], "little")
-    r = 0.3 + (h % 1000) / 1000 if ratio is None else ratio
-    c = (h >> 20) % 7 if crashes is None else crashes
-    return {"eval": {"cost_ratio_cb_over_baseline": r}, "crashes_learning": c, "crashes_mc": 0}
+def random_points(n: int, seed: int = 0) -> list[optuna.trial.FrozenTrial]:
+    """``n`` points of the space asked by Optuna's random sampler, as finished trials."""
+    s = optuna.create_study(sampler=optuna.samplers.RandomSampler(seed=seed))
+    for _ in range(n):
+        t = s.ask()
+        space.suggest(t)
+        s.tell(t, 1.0)
+    return s.trials
 
 
-def run_search(results_for=fake_result, design=search.DESIGN) -> tuple[search.SearchState, dict]:
-    """The whole search on fake results: each stage's units get results, then the next stage."""
-    results: dict[str, dict] = {}
-    while True:
-        state = search.search_state(ROOT, design=design, results=results)
-        new = [u.name for u in state.units if u.name not in results]
-        if not new:
-            return state, results
-        for n in new:
-            results[n] = results_for(n)
+def test_the_space_contains_every_published_value_and_the_anchors_are_them():
+    lo, hi = space.RANGES["theta"]
+    assert lo <= 0.141 <= hi and lo <= 0.3 <= hi  # ours and the journal's θ
+    for sigma in (9e-5, 9e-4, 9e-3, 9e-2):  # the journal's risk levels (σ = 0: shape "none")
+        assert space.RANGES["sigma"][0] <= sigma <= space.RANGES["sigma"][1]
+    assert "none" in space.CHOICES["sigma_shape"]
+    assert space.RANGES["eta"][0] <= 49_735 <= space.RANGES["eta"][1]
+    assert space.RANGES["Theta_relative"][0] <= 0.05 <= space.RANGES["Theta_relative"][1]
+    assert space.RANGES["Theta"][0] <= 1825 <= space.RANGES["Theta"][1]
+    for reading, listing in space.READINGS.items():  # each reading: the listing's value first
+        assert space.CHOICES[reading][0] == listing
+    anchors = {k: space.config_of(p) for k, p in space.ANCHORS.items()}
+    assert anchors["defaults"] == ImprovementConfig()
+    assert anchors["variant"] == step2.variant("variant")
+    journal = anchors["journal"]
+    assert (journal.theta, journal.sigma, journal.Theta_relative, journal.eta) == (
+        0.3, 9e-3, 0.05, 49_735,
+    )  # fmt: skip
+    assert journal.management == "lfu" and journal.noise == "per_step"
+
+
+def test_a_point_is_the_configuration_its_parameters_give_back():
+    for t in random_points(60, seed=3):
+        config = space.config_of(t.params)
+        assert isinstance(config, ImprovementConfig)
+        assert ImprovementConfig.from_dict(config.to_dict()) == config
+        departs = space.readings_of(t.params)
+        assert departs["delta_mask"] == (not config.delta_mask)
+        assert departs["best_return"] == (config.best_decay > 0)
+        # a conditional parameter is asked only when its parent needs it
+        assert ("Theta" in t.params) == (t.params["Theta_kind"] == "absolute")
+        assert ("eta" in t.params) == (t.params["bound"] == "lfu") == (config.eta is not None)
+    ids = {space.config_id(space.config_of(t.params)) for t in random_points(60, seed=3)}
+    assert len(ids) == 60
+
+
+def test_a_toy_design_narrows_theta_and_the_monte_carlo_episodes():
+    toy = study.DESIGNS["search-smoke"]
+    for p in space.anchors(toy).values():
+        config = study.trial_config(p, toy)
+        assert toy.theta[0] <= config.theta <= toy.theta[1]
+        assert config.budget_steps >= (config.mc_episodes + 1) * 6000
 
 
 def test_the_search_seeds_are_disjoint_from_every_reported_seed():
-    state, _ = run_search()
-    search_seeds = {u.seed for u in state.units}
-    assert len(search_seeds) == len(search._replicates(search.DESIGN))
-    assert all(u.name.startswith("search/") for u in state.units)
-    chosen = list(search.choices(state).values())
+    search_seeds = {replicate.unit_seed(ROOT, search.seed_name(k)) for k in range(5)}
+    search_seeds.add(replicate.unit_seed(ROOT, "search/rung-episodes"))
+    chosen = [
+        {"budget_steps": 6_000_000, "config": search.record.full_dict(ImprovementConfig())},
+        {"budget_steps": 30_000_000, "config": search.record.full_dict(step2.variant("cacla"))},
+    ]
     for name in ("paper", "quick", "smoke"):
         p = replicate.PROFILES[name]
         reported = replicate.plan_units(p, ROOT) + search.best_units(
             ROOT, seeds=p.seeds, overrides=p.step2, chosen=chosen
         )
         assert {u.seed for u in reported}.isdisjoint(search_seeds), name
-        assert not any(u.name.startswith("search/") for u in reported)
-
-
-def test_candidates_are_distinct_fixed_and_start_with_the_anchors():
-    a, b = search.candidates(30), search.candidates(30)
-    assert a == b
-    ids = [search.config_id(search.point_config(p)) for p in a]
-    assert len(set(ids)) == 30
-    assert search.point_config(a[0]) == ImprovementConfig()
-    assert search.point_config(a[1]) == step2.variant("variant")
-    # half of the rest is in the earlier probe's region
-    probe = [p for p in a[2:] if p["noise"] == "per_episode" and p["theta"] != "0.141"]
-    assert len(probe) >= 14
+        assert not any(u.name.startswith("search") for u in reported)
 
 
 def test_the_score_puts_safe_configurations_first_by_cost_then_the_others_by_crashes():
@@ -76,63 +101,115 @@ def test_the_score_puts_safe_configurations_first_by_cost_then_the_others_by_cra
     assert search.rank(pooled, crash_limit=0.5) == ["c", "f", "e", "a", "b", "d"]
 
 
-def test_successive_halving_keeps_the_best_of_the_saved_results_whatever_their_order():
-    first = search.search_state(ROOT, results={})
-    assert [s for s in first.stage_points] == ["s0"] and len(first.units) == 30
-    results = {u.name: fake_result(u.name) for u in first.units}
-    # the best cost ratio crashes too much: it must not be kept
-    worst = first.units[5].name
-    results[worst] = fake_result(worst, crashes=9, ratio=0.01)
-    shuffled = list(results.items())
-    random.Random(3).shuffle(shuffled)
-    a = search.search_state(ROOT, results=results)
-    b = search.search_state(ROOT, results=dict(shuffled))
-    assert [u.name for u in a.units] == [u.name for u in b.units]
-    kept = a.stage_points["s1"]
-    assert len(kept) == 10 and worst.split("/")[2] not in kept
-    outcome = {n.split("/")[2]: search.run_outcome(r) for n, r in results.items()}
-    safe = sorted(
-        (o["ratio"], cid) for cid, o in outcome.items() if o["crashes"] <= search.CRASH_LIMIT
+def fake_study(n: int, tmp_path) -> list[optuna.trial.FrozenTrial]:
+    """A finished study of ``n`` random points: complete ones (cost and crashes a function of
+    the number, every seventh unsafe) and pruned ones, as the worker leaves them."""
+    out = []
+    for t in random_points(n, seed=5):
+        cid = space.config_id(study.trial_config(t.params))
+        crashes = 9.0 if t.number % 7 == 3 else float(t.number % 3)
+        complete = t.number % 3 != 2
+        state = optuna.trial.TrialState.COMPLETE if complete else optuna.trial.TrialState.PRUNED
+        out.append(
+            optuna.trial.create_trial(
+                params=t.params, distributions=t.distributions,
+                value=0.3 + (t.number * 37 % 50) / 100 if complete else None,
+                state=state,
+                intermediate_values={1: 1.0, 2: 0.9} if not complete else {1: 1.0, 2: 0.8, 3: 0.7},
+                user_attrs={"config_id": cid, "crashes": crashes, "steps_done": 1000},
+            )
+        )  # fmt: skip
+    return out
+
+
+def test_the_validation_takes_the_best_safe_complete_trials_on_fresh_search_seeds(tmp_path):
+    trials = fake_study(search.DESIGN.trials, tmp_path)
+    state = search.search_state(ROOT, tmp_path / "cache", trials=trials)
+    assert state.study_complete and not state.complete
+    kept = state.stage_points["v6"]
+    assert len(kept) == search.DESIGN.validate
+    complete = [t for t in trials if t.value is not None and t.user_attrs["crashes"] <= 4]
+    best = sorted(complete, key=lambda t: (t.value, t.user_attrs["config_id"]))
+    assert kept == [t.user_attrs["config_id"] for t in best[: search.DESIGN.validate]]
+    v6 = state.units
+    assert {u.config["budget_steps"] for u in v6} == {6_000_000}
+    assert {u.seed for u in v6} == {replicate.unit_seed(ROOT, search.seed_name(k)) for k in (1, 2)}
+    assert all(u.name.startswith("search/v6/") and not u.inputs for u in v6)
+    incomplete = search.search_state(ROOT, tmp_path / "cache", trials=trials[:10])
+    assert not incomplete.study_complete and incomplete.units == []
+
+
+def test_a_stopped_search_fails_its_running_trials_and_asks_for_their_points_again(tmp_path):
+    toy = study.DESIGNS["search-smoke"]
+    s = study.load_study(tmp_path, toy)
+    running = s.ask()
+    space.suggest(running, toy)
+    assert study.recover(s) == [running.number]
+    trials = s.get_trials()
+    assert trials[running.number].state == optuna.trial.TrialState.FAIL
+    waiting = [t for t in trials if t.state == optuna.trial.TrialState.WAITING]
+    assert len(waiting) == 1 and waiting[0].user_attrs["retry_of"] == running.number
+    again = s.ask()  # the retry is asked first, with the same point
+    space.suggest(again, toy)
+    assert again.params == running.params
+
+
+def test_the_search_profile_lists_the_whole_search_estimate(tmp_path, capsys):
+    cache = tmp_path / "cache"
+    assert replicate.main(["--profile", "search", "--list", "--cache", str(cache)]) == 0
+    _, err = capsys.readouterr()
+    cost = search.design_cost()
+    assert f"the search: {search.DESIGN.trials} trials (0 done)" in err
+    assert f"{cost['steps']:.3g} simulator steps by design" in err
+    assert 6e8 <= cost["steps"] <= 2e9
+
+
+@pytest.fixture(scope="module")
+def toy_search(tmp_path_factory):
+    """The whole search at toy size through the command line, two workers on one study."""
+    tmp = tmp_path_factory.mktemp("search")
+    args = ["--profile", "search-smoke", "--jobs", "2", "--cache", str(tmp / "cache")]
+    assert replicate.main([*args, "--out", str(tmp / "a")]) == 0
+    assert replicate.main([*args, "--out", str(tmp / "b")]) == 0  # nothing left to compute
+    return tmp
+
+
+def test_the_toy_search_records_its_trials_its_importances_and_a_choice_per_budget(toy_search):
+    rec = json.loads((toy_search / "a" / "search.json").read_text())
+    toy = study.DESIGNS["search-smoke"]
+    counts = rec["study"]["counts"]
+    assert counts["complete"] + counts["pruned"] >= toy.trials and counts["running"] == 0
+    assert rec["complete"] and sorted(rec["chosen"]) == sorted(
+        str(b) for b in (toy.budget_steps, toy.long_budget_steps)
     )
-    assert kept == [cid for _, cid in safe[:10]]
-    s1 = [u for u in a.units if u.name.startswith("search/s1/")]
-    assert len(s1) == 20 and {u.config["budget_steps"] for u in s1} == {6_000_000}
-    # stage s1 runs on fresh search replicates
-    assert {u.seed for u in s1}.isdisjoint({u.seed for u in first.units})
-
-
-def test_the_whole_search_chooses_one_configuration_per_budget_and_records_the_same_bytes(
-    tmp_path,
-):
-    state, results = run_search()
-    assert state.complete
-    chosen = search.choices(state)
-    assert sorted(chosen) == [6_000_000, 30_000_000]
-    for budget, c in chosen.items():
-        cfg = ImprovementConfig.from_dict(c["config"])
-        assert cfg.budget_steps == budget
-        assert c["config_id"] in state.stage_points[search.DESIGN.choices[budget]]
-    # the 6 000 000-step choice pools both 6 000 000-step stages (4 runs)
-    assert chosen[6_000_000]["search_runs"] == 4
-    a = search.write_record(state, ROOT, tmp_path / "a")
-    again, _ = run_search()
-    search.write_record(again, ROOT, tmp_path / "b")
-    for f in ("search.json", "evaluated.csv", "chosen.json"):
-        assert (tmp_path / "a" / f).read_bytes() == (tmp_path / "b" / f).read_bytes()
-    assert len(a["runs"]) == search.design_cost()["runs"] == len(results)
-    assert len((tmp_path / "a" / "evaluated.csv").read_text().splitlines()) == len(results) + 1
-    assert [c["budget_steps"] for c in search.read_chosen(tmp_path / "a" / "chosen.json")] == [
-        6_000_000,
-        30_000_000,
-    ]
+    rows = (toy_search / "a" / "trials.csv").read_text().splitlines()
+    assert len(rows) == sum(counts.values()) + 1
+    assert rows[0].split(",")[:6] == ["number", "state", "anchor", "retry_of", "config_id", "cost"]
+    anchors = [r.split(",")[2] for r in rows[1:]]
+    assert anchors[: len(space.ANCHORS)] == list(space.ANCHORS)  # the anchors come first
+    imp = (toy_search / "a" / "importances.csv").read_text().splitlines()
+    assert imp[0].startswith("parameter,") and len(imp) > 5
+    chosen = search.read_chosen(toy_search / "a" / search.CHOSEN_FILE)
+    for c in chosen:
+        config = ImprovementConfig.from_dict(c["config"])
+        assert config.budget_steps == c["budget_steps"] and c["stage"] in ("v6", "v30")
+        assert math.isfinite(c["search_ratio_mean"])
+    # run again on the same cache: the same choice, the same record of the validation
+    assert (toy_search / "a" / "chosen.json").read_bytes() == (
+        toy_search / "b" / "chosen.json"
+    ).read_bytes()
 
 
 def test_the_ablation_puts_back_one_ingredient_at_a_time():
-    best = search.point_config(
-        {"noise": "per_episode", "theta": "0.1", "bound": "lfu eta=49735", "Theta": "rel=0.05"}
-    )
+    best = ImprovementConfig(
+        noise="per_episode", theta=0.1, management="lfu", eta=49_735, Theta_relative=0.05,
+        delta_mask=False, best_decay=0.01,
+    )  # fmt: skip
     abl = search.ablations(best)
-    assert sorted(abl) == ["default-Theta", "default-bound", "default-noise", "default-theta"]
+    assert sorted(abl) == [
+        "default-Theta", "default-best_decay", "default-bound", "default-delta_mask",
+        "default-noise", "default-theta",
+    ]  # fmt: skip
     default = ImprovementConfig()
     for name, cfg in abl.items():
         ingredient = name.removeprefix("default-")
@@ -143,14 +220,16 @@ def test_the_ablation_puts_back_one_ingredient_at_a_time():
 
 
 def test_the_paper_profile_reruns_each_choice_on_fresh_seeds_and_ablates_the_6m_one():
-    state, _ = run_search()
-    chosen = list(search.choices(state).values())
+    chosen = [
+        {"budget_steps": 6_000_000, "config": search.record.full_dict(step2.variant("variant"))},
+        {"budget_steps": 30_000_000, "config": search.record.full_dict(ImprovementConfig())},
+    ]
     units = search.best_units(ROOT, seeds=3, overrides={"eval_episodes": 100}, chosen=chosen)
     names = [u.name for u in units]
     assert "pisrl_best/6M/best/seed-2" in names and "pisrl_best/30M/best/seed-0" in names
     assert not any(n.startswith("pisrl_best/30M/default-") for n in names)
-    n_abl = len(search.ablations(ImprovementConfig.from_dict(chosen[0]["config"])))
-    assert len(units) == 3 * (1 + n_abl) + 3
+    n_abl = len(search.ablations(step2.variant("variant")))
+    assert n_abl == 2 and len(units) == 3 * (1 + n_abl) + 3
     for u in units:
         assert u.seed == replicate.unit_seed(ROOT, f"step2/seed-{u.name.split('-')[-1]}")
         assert not u.inputs and u.config["eval_episodes"] == 100
@@ -167,49 +246,22 @@ def small_start():
 
 
 def test_a_saved_best_configuration_loads_and_runs_on_a_tiny_budget(small_start, tmp_path):
-    state, _ = run_search()
+    choice = {"budget_steps": 6_000_000, "config": search.record.full_dict(step2.variant("cacla"))}
     entry = search.best_entry(
-        search.choices(state)[6_000_000],
-        [{"seed": 7, "ratio": 0.5, "crashes": 1}, {"seed": 8, "ratio": 0.7, "crashes": 2}],
+        choice, [{"seed": 7, "ratio": 0.5, "crashes": 1}, {"seed": 8, "ratio": 0.7, "crashes": 2}]
     )
-    text = json.dumps({"best": [entry]})
-    loaded = json.loads(text)["best"][0]
+    loaded = json.loads(json.dumps({"best": [entry]}))["best"][0]
     assert loaded["seeds"] == [7, 8]
     assert loaded["greedy_cost_ratio_mean"] == pytest.approx(0.6)
     assert loaded["crashes_mean"] == pytest.approx(1.5)
     config = ImprovementConfig.from_dict(loaded["config"])
-    assert config.budget_steps == loaded["budget_steps"] == 6_000_000
+    assert config.value_update == "always" and config.budget_steps == 6_000_000
     tiny = config.replace(
         theta=0.5, mc_episodes=1, budget_steps=3 * 6000, eval_episodes=1, checkpoint_every=1
     )
     result = step2.run(tiny, 5, tmp_path / "run", initial_case_base=small_start)
     assert result.summary["steps_done"] <= tiny.budget_steps
-    assert result.summary["identity"]["config"] == tiny.to_dict()
     assert np.isfinite(result.summary["eval"]["cost_ratio_cb_over_baseline"])
-
-
-def test_the_search_profile_lists_its_first_stage_and_the_whole_search_estimate(tmp_path, capsys):
-    cache = tmp_path / "cache"
-    assert replicate.main(["--profile", "search", "--list", "--cache", str(cache)]) == 0
-    out, err = capsys.readouterr()
-    lines = out.splitlines()
-    assert len(lines) == search.DESIGN.stages[0].keep
-    assert all(ln.startswith("to do") and " search/s0/" in ln for ln in lines)
-    cost = search.design_cost()
-    assert f"the whole search: {cost['runs']} runs" in err
-    assert f"{cost['steps']:.3g} simulator steps" in err
-    assert 3e8 <= cost["steps"] <= 5e8
-
-
-def test_the_search_record_of_an_empty_cache_chooses_nothing(tmp_path, capsys):
-    cache, out = tmp_path / "cache", tmp_path / "record"
-    args = ["--profile", "search", "--only-draw", "--cache", str(cache), "--out", str(out)]
-    assert replicate.main(args) == 0
-    rec = json.loads((out / "search.json").read_text())
-    assert rec["runs"] == [] and rec["chosen"] == {} and not rec["complete"]
-    assert rec["stages"]["s0"]["ranking"] is None
-    assert search.read_chosen(out / search.CHOSEN_FILE) == []
-    assert len(rec["seeds"]) == len(search._replicates(search.DESIGN))
 
 
 def test_the_record_is_read_from_the_repository_the_command_runs_from(tmp_path, monkeypatch):
@@ -220,4 +272,4 @@ def test_the_record_is_read_from_the_repository_the_command_runs_from(tmp_path, 
     assert search.record_dir() == tmp_path / "replication" / "search"
     assert search.read_chosen() == []  # a record folder without choices
     monkeypatch.chdir(tmp_path / "replication")  # elsewhere: the source tree's record
-    assert search.record_dir() == search.storage.REPO_ROOT / search.RECORD_DIR
+    assert search.record_dir() == storage.REPO_ROOT / search.RECORD_DIR

@@ -141,8 +141,9 @@ _FORMAT = 1
 class EvolutionConfig:
     """Every parameter of one evolutionary run (validated on construction)."""
 
-    mdp: str = mdps.PAPER_MDP
-    """the MDP flown (a :mod:`pisrl.sim.mdps` name); the paper's Fig. 10 uses 2009 training MDP 1"""
+    mdp: str | tuple[float, ...] = mdps.PAPER_MDP
+    """the MDP flown: a :mod:`pisrl.sim.mdps` name (a training MDP, or ``"sampled-2009-<seed>"``)
+    or a parameter vector; the paper's Fig. 10 uses 2009 training MDP 1"""
     start: str = "random"
     """"random" (no prior knowledge, the paper's description of the winner) or "teacher" (the mean
     starts at the baseline's weights)"""
@@ -214,8 +215,7 @@ class EvolutionConfig:
     of D26"""
 
     def __post_init__(self):
-        if self.mdp not in mdps.mdp_names():
-            raise ValueError(f"mdp must be one of {mdps.mdp_names()}, got {self.mdp!r}")
+        object.__setattr__(self, "mdp", mdps.check_mdp(self.mdp, f"{type(self).__name__}.mdp"))
         if self.start not in STARTS:
             raise ValueError(f"start must be one of {STARTS}, got {self.start!r}")
         if self.structure is not None and self.structure not in STRUCTURES:

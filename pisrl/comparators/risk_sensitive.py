@@ -61,7 +61,7 @@ from pisrl.algorithm.casebase import (
     settle_index,
 )
 from pisrl.experiments import step1, storage
-from pisrl.sim import helicopter
+from pisrl.sim import helicopter, mdps
 from pisrl.sim.helicopter import (
     ACTION_SIZE,
     EPISODE_STEPS,
@@ -118,7 +118,8 @@ class RiskConfig:
     reach: float | None = None
     """In an unknown state the nearest case within ``reach`` acts (None: the nearest at any
     distance); beyond it the last acting case's action is held."""
-    mdp: str = "2009-1"
+    mdp: str | tuple[float, ...] = "2009-1"
+    """The MDP: a :mod:`pisrl.sim.mdps` name (``"sampled-2009-<seed>"`` included) or a vector."""
     full_altitude: bool = False
 
     def __post_init__(self):
@@ -151,14 +152,17 @@ class RiskConfig:
         integer("eta", 1)
         integer("mc_episodes", 1)
         integer("budget_episodes", 1)
-        helicopter.as_wind(self.mdp)
+        object.__setattr__(self, "mdp", mdps.check_mdp(self.mdp, "RiskConfig.mdp"))
         if not isinstance(self.full_altitude, bool):
             raise ValueError(
                 f"RiskConfig.full_altitude must be True or False, got {self.full_altitude!r}"
             )
 
     def to_dict(self) -> dict:
-        return asdict(self)
+        out = asdict(self)
+        if isinstance(out["mdp"], tuple):
+            out["mdp"] = list(out["mdp"])
+        return out
 
     @classmethod
     def from_dict(cls, d: dict) -> RiskConfig:

@@ -533,7 +533,9 @@ def result_files(folder: Path) -> dict[str, str]:
 
 
 @contextlib.contextmanager
-def _folder_lock(folder: Path):
+def folder_lock(folder: Path):
+    """An exclusive lock on ``folder`` (created if missing) for the ``with`` block: a unit, or a
+    search trial's run, is written by one process at a time."""
     folder.mkdir(parents=True, exist_ok=True)
     fd = os.open(folder / ".lock", os.O_RDWR | os.O_CREAT, 0o644)
     try:
@@ -552,6 +554,11 @@ def resolve(spec: str) -> Callable:
     """The function named ``"module:function"``."""
     module, _, attr = spec.partition(":")
     return getattr(importlib.import_module(module), attr)
+
+
+def call(spec: str, kwargs: Mapping):
+    """``module:function(**kwargs)``: an executor's task that is not a unit."""
+    return resolve(spec)(**kwargs)
 
 
 class _Clocked:
@@ -646,7 +653,7 @@ def run_unit(task: Mapping, sink: Callable[[tuple], None] | None = None) -> dict
     sink = sink if sink is not None else (_queue_sink if _WORKER_QUEUE is not None else None)
     t0 = time.perf_counter()
     try:
-        with _folder_lock(folder):
+        with folder_lock(folder):
             complete, problems = check_unit(folder, task["key"])
             if complete:
                 return {"name": name, "status": "cached", "wall_time_s": 0.0, "error": None}
@@ -777,6 +784,27 @@ class LocalExecutor:
         done, _ = cf.wait(futures, return_when=cf.FIRST_COMPLETED)
         return done
 
+    @property
+    def slots(self) -> int:
+        """How many tasks run at once."""
+        return self.jobs
+
+    def call(self, spec: str, kwargs: Mapping) -> cf.Future:
+        """Run ``module:function(**kwargs)`` in a worker (here, with one job) — a task that is not
+        a unit, such as a frontier-search worker; its result or exception in the future."""
+        if self.jobs == 1:
+            fut = cf.Future()
+            try:
+                fut.set_result(call(spec, dict(kwargs)))
+            except BaseException as err:
+                fut.set_exception(err)
+                if isinstance(err, KeyboardInterrupt):
+                    raise
+            return fut
+        if self._pool is None:
+            raise PipelineError("the executor is closed")
+        return self._pool.submit(call, spec, dict(kwargs))
+
     def close(self, cancel: bool = False) -> None:
         """Stop the workers (at once with ``cancel``: queued units are dropped); idempotent."""
         if self._pool is not None:
@@ -902,6 +930,16 @@ class DaskExecutor:
         with self.client.as_current():
             done = self._distributed.wait(list(futures), return_when="FIRST_COMPLETED").done
         return set(done)
+
+    @property
+    def slots(self) -> int:
+        """How many tasks the cluster runs at once (its workers' threads)."""
+        workers = self.client.scheduler_info().get("workers", {})
+        return sum(int(w.get("nthreads", 1)) for w in workers.values()) or 1
+
+    def call(self, spec: str, kwargs: Mapping):
+        """Run ``module:function(**kwargs)`` on a worker (see :meth:`LocalExecutor.call`)."""
+        return self.client.submit(call, spec, dict(kwargs), pure=False)
 
     def close(self, cancel: bool = False) -> None:
         with contextlib.suppress(Exception):

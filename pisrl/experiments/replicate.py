@@ -184,11 +184,20 @@ PROFILES = {
         PAPER,
         name="search",
         description="the frontier search over step-2 parameters (pisrl.experiments.search): "
-        "successive halving, about 4.9·10⁸ simulator steps; its record goes to "
-        "replication/search/, which the paper profile reads",
+        "an Optuna study of 300 trials pruned by successive halving, then its best points "
+        "validated at 6 000 000 and 30 000 000 steps; its record goes to replication/search/, "
+        "which the paper profile reads",
         default_out="search-record",  # relative to the cache folder; see _main_search
     ),
 }
+PROFILES["search-smoke"] = replace(
+    PROFILES["search"],
+    name="search-smoke",
+    description="the frontier search at toy size (for the tests): 6 trials of 8 episodes",
+    default_out="search-smoke-record",
+)
+#: the profiles that run a frontier search (each the design of its name)
+SEARCH_PROFILES = ("search", "search-smoke")
 
 
 # ---------------------------------------------------------------------------------------------
@@ -520,8 +529,8 @@ def _journal_rest_units(
 def plan_units(profile: Profile, root_seed: int) -> list[Unit]:
     """Every unit of a profile, in a fixed order (the order never affects any number)."""
     p = profile
-    if p.name == "search":
-        return _search_units(root_seed, None)
+    if p.name in SEARCH_PROFILES:
+        return []  # the study's trials are not units; see _main_search
     units = []
     for mdp in p.baseline_mdps:
         units.append(
@@ -747,14 +756,6 @@ def _evolution_units(p: Profile, root_seed: int, eval_cost: int) -> list[Unit]:
 # ---------------------------------------------------------------------------------------------
 # The frontier search (pisrl.experiments.search): its own profile, and the re-runs of its choices
 # ---------------------------------------------------------------------------------------------
-def _search_units(root_seed: int, cache: Path | None) -> list[Unit]:
-    """The search's units so far: the first stage, and each later stage once its source stage is
-    complete in ``cache`` (None: the first stage only)."""
-    from pisrl.experiments import search
-
-    return search.plan_units(root_seed, cache)
-
-
 def _best_units(p: Profile, root_seed: int) -> list[Unit]:
     """The search's chosen configurations (``replication/search/chosen.json``, when committed)
     on the profile's step-2 seeds at their budgets, and the ablation of the 6 000 000-step one.
@@ -771,25 +772,23 @@ def _best_units(p: Profile, root_seed: int) -> list[Unit]:
 
 
 def _search_estimate(state, plan: Plan, workers: int) -> dict:
-    """The whole search's remaining cost: its design's runs (later stages included, which the
-    plan does not hold yet) less the finished ones, at the measured step-2 rate when the cache
-    has finished search runs, else :data:`SECONDS_PER_STEP`."""
+    """The whole search's remaining cost: its design's steps less those done (the finished
+    trials' and the complete validation units'), at the measured rate of the trials when there
+    are some, else :data:`SECONDS_PER_STEP`."""
     from pisrl.experiments import search
 
-    design = search.design_cost()
+    design = search.design_cost(state.design)
+    steps = sum(int(t.user_attrs.get("steps_done", 0) or 0) for t in state.trials)
+    wall = sum(float(t.user_attrs.get("wall_time_s", 0.0) or 0.0) for t in state.trials)
     done = [n for n in plan.units if plan.is_complete(n)]
-    done_steps = sum(plan.units[n].cost for n in done)
-    wall = 0.0
-    for n in done:
-        with contextlib.suppress(OSError, ValueError, KeyError, TypeError):
-            wall += float(storage.read_json(plan.folder(n) / "timing.json")["wall_time_s"])
-    measured = done_steps > 0 and wall > 0
-    rate = wall / done_steps if measured else SECONDS_PER_STEP["step2"]
-    left = max(design["steps"] - done_steps, 0.0)
+    steps += sum(plan.units[n].cost for n in done)
+    measured = steps > 0 and wall > 0
+    rate = wall / steps if measured else SECONDS_PER_STEP["step2"]
+    left = max(design["steps"] - steps, 0.0)
     return {
         "design_steps": design["steps"],
         "design_runs": design["runs"],
-        "done_runs": len(done),
+        "done_trials": search.finished_trials(state.trials),
         "steps_left": left,
         "work_s": left * rate,
         "wall_s": left * rate / max(1, workers),
@@ -798,46 +797,62 @@ def _search_estimate(state, plan: Plan, workers: int) -> dict:
 
 
 def _main_search(opts: Options) -> int:
-    """``--profile search``: compute the search stage by stage (each stage is planned once its
-    source stage is complete), then write its record (:func:`pisrl.experiments.search.write_record`)
-    into ``replication/search/`` of the repository (or ``--out``)."""
+    """``--profile search``: the study (``--jobs`` workers, local processes or Dask workers,
+    each running trials of it until it has its trials), then its validation stages (units, each
+    planned once the stage before is complete), then its record
+    (:func:`pisrl.experiments.search.write_record`) into ``replication/search/`` of the
+    repository (or ``--out``). A stopped search resumes: the study is a journal file in the
+    cache, the trials' runs and the validation units are checkpointed there."""
     from pisrl.experiments import search
     from pisrl.experiments.progress import ProgressDisplay
 
     t_start = time.perf_counter()
+    design = search.design(opts.profile.name)
     out = opts.out
-    if out == opts.cache / opts.profile.default_out:  # no --out: the committed folder
-        out = opts.root / "replication" / "search"
-    state = search.search_state(opts.root_seed, opts.cache)
+    if out == opts.cache / opts.profile.default_out and design is search.DESIGN:
+        out = opts.root / "replication" / "search"  # no --out: the committed folder
+    state = search.search_state(opts.root_seed, opts.cache, d=design)
     plan = Plan(state.units, opts.cache)
     if opts.mode == "list":
+        whole = _search_estimate(state, plan, opts.jobs)
         for n in plan.units:
             mark = "done" if plan.is_complete(n) else "to do"
             _say(f"{mark:6} {n:34} {plan.keys[n]}  {plan.folder(n).relative_to(plan.cache)}")
-        cost = estimate(plan, list(plan.units), opts.jobs)
-        whole = _search_estimate(state, plan, opts.jobs)
         print(
-            f"to compute: {cost['units']} unit(s) of the stages planned so far, "
-            f"{cost['steps']:.3g} simulator steps, about "
-            f"{pipeline.format_duration(cost['work_s'])} of work (estimate); the whole search: "
-            f"{whole['design_runs']} runs, {whole['design_steps']:.3g} simulator steps, "
-            f"{whole['done_runs']} done, about {pipeline.format_duration(whole['work_s'])} of "
-            f"work left, {pipeline.format_duration(whole['wall_s'])} on {opts.jobs} worker(s) "
+            f"the search: {design.trials} trials ({whole['done_trials']} done) and "
+            f"{whole['design_runs'] - design.trials} validation runs, "
+            f"{whole['design_steps']:.3g} simulator steps by design, about "
+            f"{pipeline.format_duration(whole['work_s'])} of work left, "
+            f"{pipeline.format_duration(whole['wall_s'])} on {opts.jobs} worker(s) "
             f"({whole['rate']} rate)",
             file=sys.stderr,
         )
         return 0
     if opts.mode != "draw":
         _check_writable(opts.cache, "cache")
+        display = ProgressDisplay()
         if opts.scheduler is not None:
             executor = pipeline.DaskExecutor(opts.scheduler, timeout_s=opts.scheduler_timeout_s)
         else:
-            executor = None
-        display = ProgressDisplay()
-        if executor is None:
             executor = pipeline.LocalExecutor(opts.jobs, on_message=display.message)
         computed = 0
         try:
+            if not state.study_complete:
+                prepared = search.prepare(opts.cache, design)
+                if prepared["retried"]:
+                    _say(f"search: trials {prepared['retried']} were left running: run again")
+                workers = max(1, executor.slots)
+                _say(f"search: the study, {design.trials} trials on {workers} worker(s)")
+                task = {"cache": str(opts.cache), "root_seed": opts.root_seed,
+                        "design_name": design.name}  # fmt: skip
+                futures = [
+                    executor.call("pisrl.experiments.search:run_worker", task)
+                    for _ in range(workers)
+                ]
+                for fut in futures:
+                    fut.result()
+                state = search.search_state(opts.root_seed, opts.cache, d=design)
+                plan = Plan(state.units, opts.cache)
             while True:
                 todo = [n for n in plan.units if not plan.is_complete(n)]
                 if not todo:
@@ -853,20 +868,21 @@ def _main_search(opts: Options) -> int:
                     for n, msg in report.failed.items():
                         print(f"replicate: unit {n} failed: {msg}", file=sys.stderr)
                     return 1
-                state = search.search_state(opts.root_seed, opts.cache)
+                state = search.search_state(opts.root_seed, opts.cache, d=design)
                 plan = Plan(state.units, opts.cache)
         finally:
             executor.close()
         plan.write_index(opts.profile.name, opts.root_seed)
-        _say(f"compute: {computed} search run(s) computed (cache: {opts.cache})")
+        _say(f"compute: {computed} validation run(s) computed (cache: {opts.cache})")
         if opts.mode == "compute":
             return 0
     _check_writable(out, "output")
     rec = search.write_record(state, opts.root_seed, out)
     done = "complete" if state.complete else "not complete yet"
     _say(
-        f"search: {len(rec['runs'])} run(s) recorded, the search is {done}; "
-        f"{len(rec['chosen'])} budget(s) chosen → {out} "
+        f"search: {sum(rec['study']['counts'].values())} trial(s) and "
+        f"{sum(r['stage'] != 'study' for r in rec['runs'])} validation run(s) recorded, the "
+        f"search is {done}; {len(rec['chosen'])} budget(s) chosen → {out} "
         f"({pipeline.format_duration(time.perf_counter() - t_start)})"
     )
     return 0
@@ -960,6 +976,13 @@ FIGURES = {
         "configurations and their re-runs), with the other learners",
         _kind("pisrl_best/", "step2/", "evolution/", "shield/"),
         ("beyond/frontier.py",),
+    ),
+    "search": Figure(
+        "search",
+        "beyond the paper: what the frontier search found matters (the parameters' fANOVA "
+        "importances, the study's trials), from its committed record",
+        _none,
+        ("beyond/search_importances.py",),
     ),
     "21": Figure(
         "21",
@@ -1378,7 +1401,7 @@ def _report_damaged(name: str, problems: Sequence[str]) -> None:
 def main(argv: Sequence[str] | None = None) -> int:
     t_start = time.perf_counter()
     opts = parse_options(argv)
-    if opts.profile.name == "search":
+    if opts.profile.name in SEARCH_PROFILES:
         return _main_search(opts)
     if opts.scheduler is not None and opts.mode in ("all", "compute"):
         # First, before the plan is built: a wrong address fails within --scheduler-timeout.

@@ -54,7 +54,7 @@ from pisrl.algorithm.fig6_improvement import EpisodeBuffers, learning_episode
 from pisrl.experiments import step1, storage
 from pisrl.experiments.evaluation import evaluate
 from pisrl.experiments.stats import mean_interval
-from pisrl.sim import helicopter
+from pisrl.sim import helicopter, mdps
 from pisrl.sim.helicopter import ACTION_SIZE, EPISODE_STEPS
 
 RESULT_FORMAT = "pisrl.improvement"
@@ -112,8 +112,9 @@ class ImprovementConfig:
     max_reward_start: str = "mc_best"
     """Start of maxTotalRwEpisode: the best MC return (D6), their mean ("mc_mean") or the
     listing's 0 ("zero")."""
-    mdp: str = "2009-1"
-    """The environment (a name for :func:`pisrl.sim.helicopter.as_wind`): the paper's MDP."""
+    mdp: str | tuple[float, ...] = "2009-1"
+    """The environment: a :mod:`pisrl.sim.mdps` name (a training MDP, ``"sampled-2009-<seed>"``)
+    or a parameter vector; the paper's MDP by default."""
     full_altitude: bool = False
     """Add ``|p_D| > 20`` m to the crash test: off, as the competition."""
     checkpoint_every: int = 50
@@ -195,9 +196,9 @@ class ImprovementConfig:
         if self.max_reward_start not in MAX_REWARD_STARTS:
             bad("max_reward_start", f"one of {MAX_REWARD_STARTS}", self.max_reward_start)
         try:
-            helicopter.as_wind(self.mdp)
-        except (ValueError, TypeError, KeyError) as err:
-            bad("mdp", f"a wind accepted by pisrl.sim.helicopter.as_wind ({err})", self.mdp)
+            object.__setattr__(self, "mdp", mdps.check_mdp(self.mdp))
+        except (ValueError, TypeError) as err:
+            bad("mdp", f"an MDP name or a parameter vector ({err})", self.mdp)
         if not isinstance(self.hard_cap, bool | np.bool_):
             bad("hard_cap", "True or False", self.hard_cap)
         object.__setattr__(self, "hard_cap", bool(self.hard_cap))
@@ -264,8 +265,9 @@ class ImprovementConfig:
         ``eta``, ``Theta_relative``, ``budget_episodes``) appear only when they are not at their
         defaults, so that a default run's identity and files keep their bytes."""
         out = dataclasses.asdict(self)
-        if isinstance(out["sigma"], tuple):
-            out["sigma"] = list(out["sigma"])
+        for name in ("sigma", "mdp"):
+            if isinstance(out[name], tuple):
+                out[name] = list(out[name])
         for name, default in _OPTION_DEFAULTS.items():
             if out[name] == default:
                 del out[name]

@@ -5,8 +5,12 @@
   A = 5·maxStr − 5·center, Ω = 2π·10·hz rad/s, φ = 2π·phase, C = 5·center,
   wind(τ) = A·sin(Ω·τ + φ) + C.
 
-Named MDPs are ``"2009-<i>"`` and ``"2008-<i>"`` (i = 0…9, the training tables) and ``"none"``.
-The paper's setting is ``"2009-1"`` (:data:`PAPER_MDP`).
+Named MDPs are ``"2009-<i>"`` and ``"2008-<i>"`` (i = 0…9, the training tables), ``"none"``,
+and ``"sampled-<year>-<seed>"``: the MDP that :func:`sample_mdp` draws with
+``np.random.default_rng(seed)`` — the generalized task's unseen winds, by a name a unit key and a
+JSON file can hold (:func:`sampled_name`). The paper's setting is ``"2009-1"`` (:data:`PAPER_MDP`).
+Every learner's configuration takes any of these names or a parameter vector
+(:func:`check_mdp`).
 """
 
 from __future__ import annotations
@@ -103,20 +107,62 @@ def competition_mdp(year: int, index: int) -> Wind:
 
 
 def mdp_names() -> list[str]:
-    """Every accepted MDP name."""
+    """The fixed MDP names (the sampled ones, ``sampled-<year>-<seed>``, take any seed)."""
     return ["none"] + [f"{y}-{i}" for y in YEARS for i in range(len(training_mdps(y)))]
 
 
+SAMPLED = "sampled"
+
+
+def sampled_name(year: int, seed: int) -> str:
+    """The name of the MDP :func:`sample_mdp` draws from ``np.random.default_rng(seed)``."""
+    if year not in YEARS:
+        raise ValueError(f"year must be 2008 or 2009, got {year!r}")
+    if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
+        raise ValueError(f"seed must be an integer >= 0, got {seed!r}")
+    return f"{SAMPLED}-{year}-{int(seed)}"
+
+
+@cache
+def _sampled(year: int, seed: int) -> Wind:
+    wind = sample_mdp(np.random.default_rng(seed), year)
+    return Wind(wind.year, wind.params, name=sampled_name(year, seed))
+
+
 def by_name(name: str) -> Wind:
-    """A named MDP: ``"none"``, ``"2008-<i>"`` or ``"2009-<i>"`` with i in 0…9."""
+    """A named MDP: ``"none"``, ``"2008-<i>"`` or ``"2009-<i>"`` with i in 0…9, or
+    ``"sampled-<year>-<seed>"`` (:func:`sample_mdp` with ``np.random.default_rng(seed)``)."""
     if name == "none":
         return Wind(0, (), name="none")
-    year, sep, index = name.partition("-")
-    if sep and year.isdigit() and index.isdigit() and int(year) in YEARS:
-        return competition_mdp(int(year), int(index))
+    head, sep, rest = name.partition("-")
+    if head == SAMPLED and sep:
+        year, sep, seed = rest.partition("-")
+        if sep and year.isdigit() and seed.isdigit() and int(year) in YEARS:
+            return _sampled(int(year), int(seed))
+    elif sep and head.isdigit() and rest.isdigit() and int(head) in YEARS:
+        return competition_mdp(int(head), int(rest))
     raise ValueError(
-        f"unknown MDP name {name!r}; known names: 'none', '2008-0'…'2008-9', '2009-0'…'2009-9'"
+        f"unknown MDP name {name!r}; known names: 'none', '2008-0'…'2008-9', '2009-0'…'2009-9', "
+        "'sampled-2008-<seed>', 'sampled-2009-<seed>' (seed an integer >= 0)"
     )
+
+
+def check_mdp(mdp, name: str = "mdp"):
+    """``mdp`` in the form a configuration keeps and a JSON file holds: a name (any of
+    :func:`by_name`'s) as it is, a 2008 pair or a 2009 8-vector as a tuple of floats. A
+    :class:`Wind` gives its name, or its parameters when it has none. Anything else is a
+    ``TypeError`` or ``ValueError`` that names ``name``."""
+    if isinstance(mdp, Wind):
+        mdp = mdp.name if mdp.name is not None else mdp.params
+    try:
+        wind = as_wind_object(mdp)
+    except (TypeError, ValueError) as err:
+        raise type(err)(f"{name}: {err}") from None
+    if isinstance(mdp, str):
+        return mdp
+    if wind.year == 0:
+        return "none"
+    return tuple(float(x) for x in wind.params)
 
 
 def as_wind_object(wind) -> Wind:

@@ -15,10 +15,10 @@
 # (y; < 1 is better than the teacher), at 6 000 000 and at 30 000 000 simulator steps, each
 # budget twice: PI-SRL's range on a linear axis (top), every learner on a log axis (bottom):
 #
-# * faint: every configuration the frontier search evaluated at that budget
+# * faint: every point the frontier search completed at that budget
 #   (`replication/search/search.json`, `python -m pisrl --profile search`; the mean of its search
-#   runs; the 6 000 000-step panel also shows the first stage's 2 000 000-step runs, hollow), the
-#   Pareto-optimal ones ringed and joined;
+#   runs: its trial's and its validation runs'), the Pareto-optimal ones ringed and joined; the
+#   6 000 000-step panels also show the pruned trials, hollow, at the cost of their last report;
 # * the chosen configuration re-run on the reported seeds (`pisrl_best/<budget>/best/seed-<r>`,
 #   mean with its 95 % bootstrap interval over seeds), and its ablation, one ingredient at a time
 #   back to the project's default (`pisrl_best/6M/default-<ingredient>/seed-<r>`);
@@ -178,17 +178,23 @@ for (budget, zoom), ax in panels.items():
     keep = not zoom  # each point goes once into frontier.csv: from the full panel
     label = search.budget_label(budget)
     if rec is not None:
-        layers = [(budget, "search", "0.55")]
-        if budget == 6_000_000:
-            layers.append((rec["design"]["stages"][0]["budget_steps"], "search-s0", "0.7"))
-        for b, src, color in layers:
-            pooled = search.pooled_runs(rec, b)
+        layers = [("search", search.pooled_runs(rec, budget), "0.55")]
+        if budget == rec["design"]["budget_steps"]:
+            pruned = {
+                f"trial-{p['trial']}": {"ratio": p["ratio"], "crashes": p["crashes"], "runs": 1,
+                                        "budget_steps": p["budget_steps"]}
+                for p in rec["pruned"]
+                if np.isfinite(p["ratio"])
+            }  # fmt: skip
+            layers.append(("search-pruned", pruned, "0.7"))
+        for src, pooled, color in layers:
             if not pooled:
                 continue
             cids = list(pooled)
             pts = [(pooled[c]["crashes"], pooled[c]["ratio"]) for c in cids]
             front = search.pareto(pts)
-            hollow = src == "search-s0"
+            hollow = src == "search-pruned"
+            b = budget
             ax.scatter(
                 [p[0] for p in pts],
                 [p[1] for p in pts],
@@ -196,7 +202,8 @@ for (budget, zoom), ax in panels.items():
                 alpha=0.35,
                 facecolors="none" if hollow else color,
                 edgecolors=color,
-                label=f"search, {b / 1e6:g}M steps ({len(pts)} configurations)",
+                label=f"search: {len(pts)} "
+                + ("pruned trials, at their last report" if hollow else f"points at {b / 1e6:g}M"),
             )
             if not hollow:
                 fp = sorted(p for p, f in zip(pts, front, strict=True) if f)
@@ -208,7 +215,7 @@ for (budget, zoom), ax in panels.items():
                         "panel_budget": budget,
                         "source": src,
                         "label": c,
-                        "budget_steps": b,
+                        "budget_steps": pooled[c].get("budget_steps", b),
                         "runs": pooled[c]["runs"],
                         "crashes_mean": p[0],
                         "ratio_mean": p[1],
