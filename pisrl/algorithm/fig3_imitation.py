@@ -73,7 +73,9 @@ from pisrl.sim.helicopter import (
     OBS_SIZE,
     STATE_SIZE,
     as_wind,
+    cached_wind_table,
     control_step,
+    control_step_table,
     observe,
     start_episode,
     step_reward,
@@ -102,14 +104,16 @@ def imitation_episode(
     phi,
     hard_cap,
     full_altitude,
+    table=None,
 ):
     """One episode of Fig. 3 on the case base ``data`` (changed in place).
 
     ``theta`` θ; ``wind`` the simulator's eight coefficients; ``normals`` (steps, 6) gust normals
     (used if ``noisy``); ``max_episode_length`` steps; ``episode`` the episode number (for D2 and
-    Fig. 4); ``mu``, ``phi``, ``hard_cap`` the management routine's μ, φ and D1. Needs free
-    capacity for ``max_episode_length`` additions. Returns (cases added, return, crashed, steps
-    taken).
+    Fig. 4); ``mu``, ``phi``, ``hard_cap`` the management routine's μ, φ and D1; ``table`` the
+    wind's :func:`~pisrl.sim.helicopter.cached_wind_table` (the same numbers without the sines),
+    or None. Needs free capacity for ``max_episode_length`` additions. Returns (cases added,
+    return, crashed, steps taken).
     """
     state = np.zeros(STATE_SIZE)
     s_k = np.zeros(OBS_SIZE)
@@ -134,7 +138,10 @@ def imitation_episode(
         # Fig. 3: Execute a_k, and receive s_{k+1}
         if noisy:
             xi[:] = normals[k]
-        crashed = control_step(state, k, a_k, xi, wind, full_altitude)
+        if table is None:
+            crashed = control_step(state, k, a_k, xi, wind, full_altitude)
+        else:
+            crashed = control_step_table(state, k, a_k, xi, table, full_altitude)
         total_reward += step_reward(state, k + 1, crashed)
         observe(state, s_k)
         k += 1  # Fig. 3: Set k = k + 1
@@ -177,6 +184,7 @@ def policy_episode(
     trace_obs,
     trace_actions,
     trace_case,
+    table=None,
 ):
     """One episode of a step-1 ``policy`` (see :func:`policy_action`); the case base is not
     changed (no additions, no D2 marks).
@@ -184,8 +192,9 @@ def policy_episode(
     If ``reward_sum`` is not empty, the reward of every step on which a case acted is added to
     ``reward_sum[slot]`` and ``reward_count[slot]`` is incremented (Fig. 8). If ``trace_obs`` is
     not empty, step k's observation, executed action and acting slot (−1: teacher) are written to
-    ``trace_obs[k]``, ``trace_actions[k]``, ``trace_case[k]``. Returns (return, crashed, steps
-    taken, steps on which the teacher acted).
+    ``trace_obs[k]``, ``trace_actions[k]``, ``trace_case[k]``. ``table``: as in
+    :func:`imitation_episode`. Returns (return, crashed, steps taken, steps on which the teacher
+    acted).
     """
     settle_index(data)  # the index after the last additions (the same answers, found faster)
     state = np.zeros(STATE_SIZE)
@@ -209,7 +218,10 @@ def policy_episode(
             trace_case[k] = c
         if noisy:
             xi[:] = normals[k]
-        crashed = control_step(state, k, a, xi, wind, full_altitude)
+        if table is None:
+            crashed = control_step(state, k, a, xi, wind, full_altitude)
+        else:
+            crashed = control_step_table(state, k, a, xi, table, full_altitude)
         r = step_reward(state, k + 1, crashed)
         total += r
         if record and c >= 0:
@@ -364,6 +376,7 @@ def imitate(
         raise TypeError(f"on_episode must be None or a callable, got {on_episode!r}")
     start = time.perf_counter()
     wind = as_wind(config.wind)
+    table = cached_wind_table(wind, config.steps)
     cb = CaseBase() if case_base is None else case_base  # Fig. 3 (1): CB = ∅
     lfu = config.management == "lfu"
     if lfu:
@@ -387,6 +400,7 @@ def imitate(
             config.phi,
             config.hard_cap,
             config.full_altitude,
+            table,
         )
         if lfu:  # D19: least-frequently-used removal down to η, after the episode
             manage_lfu(cb.data, config.eta)

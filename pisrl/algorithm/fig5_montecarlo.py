@@ -48,7 +48,7 @@ from pisrl.sim.helicopter import EPISODE_STEPS
 
 @numba.njit(cache=True)
 def cb_policy_episode(
-    data, theta, wind, gusts, full_altitude, episode, mark, first_step, visited, rewards
+    data, theta, wind, gusts, full_altitude, episode, mark, first_step, visited, rewards, table=None
 ):
     """One episode of the case base's greedy policy π (Fig. 5's "generate an episode using π").
 
@@ -57,7 +57,8 @@ def cb_policy_episode(
     when ``mark``. Outputs: ``first_step`` (C,) int64 — must hold −1 for every slot on entry; the
     first step at which each slot was the nearest case within θ is written there — ``visited`` (n,)
     int64, the visited slots in order of first visit, ``rewards`` (n,) the reward of each step.
-    Returns ``(steps, crashed, n_visited, teacher_steps)``.
+    ``table``: the wind's :func:`~pisrl.sim.helicopter.cached_wind_table` (the same numbers
+    without the sines), or None. Returns ``(steps, crashed, n_visited, teacher_steps)``.
     """
     settle_index(data)  # the index after the last additions (the same answers, found faster)
     state = np.zeros(helicopter.STATE_SIZE)
@@ -79,7 +80,11 @@ def cb_policy_episode(
                 mark_used(data, slot, episode)  # D2
         else:
             teacher_steps += 1
-        crashed = helicopter.control_step(state, k, action, gusts[k], wind, full_altitude)
+        xi = gusts[k]
+        if table is None:
+            crashed = helicopter.control_step(state, k, action, xi, wind, full_altitude)
+        else:
+            crashed = helicopter.control_step_table(state, k, action, xi, table, full_altitude)
         rewards[k] = helicopter.step_reward(state, k + 1, crashed)
         helicopter.observe(state, obs)
         if crashed:
@@ -156,6 +161,7 @@ def monte_carlo_values(
     first_episode = validation.integer(first_episode, "first_episode")
     full_altitude = validation.boolean(full_altitude, "full_altitude")
     coeffs = helicopter.as_wind(wind)
+    table = helicopter.cached_wind_table(coeffs)
     data = case_base.data
     cap = data.ids.shape[0]
     first_step = np.full(cap, -1, dtype=np.int64)
@@ -182,6 +188,7 @@ def monte_carlo_values(
             first_step,
             visited,
             rewards,
+            table,
         )
         slots = visited[:n_visited]
         first_sum[slots] += first_step[slots]

@@ -99,6 +99,7 @@ from pisrl.sim.helicopter import (
     OBS_SIZE,
     STATE_SIZE,
     control_step,
+    control_step_table,
     observe,
     start_episode,
     step_reward,
@@ -137,6 +138,7 @@ def improvement_episode(
     ep_slot,
     ep_id,
     eta=-1,
+    table=None,
 ):
     """One episode of Fig. 6 on the case base ``data`` (changed in place by (d)).
 
@@ -151,7 +153,8 @@ def improvement_episode(
     the recorded case's state, ``ep_mean`` the action before noise (the case's, or the teacher's),
     ``ep_action`` the executed (clipped) a_k, ``ep_value`` the case's V, ``ep_reward`` r_k,
     ``ep_slot`` / ``ep_id`` the stored case's identity (−1: a new case). ``eta`` ≥ 0: D19's
-    removal down to η replaces Fig. 4 (the case base must count uses, D18).
+    removal down to η replaces Fig. 4 (the case base must count uses, D18). ``table``: the wind's
+    :func:`~pisrl.sim.helicopter.cached_wind_table` (the same numbers without the sines), or None.
 
     Returns ``(steps, crashed, total_reward, max_total_reward, teacher_steps, updated,
     replaced, added, deleted)``.
@@ -198,7 +201,10 @@ def improvement_episode(
         # execute a_k; the simulator clips it, the executed action is recorded
         for i in range(ACTION_SIZE):
             ep_action[k, i] = min(max(action[i], -MAX_ACTION), MAX_ACTION)
-        crashed = control_step(state, k, action, gusts[k], wind, full_altitude)
+        if table is None:
+            crashed = control_step(state, k, action, gusts[k], wind, full_altitude)
+        else:
+            crashed = control_step_table(state, k, action, gusts[k], table, full_altitude)
         r = step_reward(state, k + 1, crashed)
         ep_reward[k] = r
         total += r  # totalRwEpisode += r(s_k, a_k)
@@ -379,6 +385,7 @@ def learning_episode(
         config.full_altitude,
         *buffers.args(),
         int(config.eta) if lfu else -1,
+        helicopter.cached_wind_table(wind),
     )
     return EpisodeOutcome(out)
 

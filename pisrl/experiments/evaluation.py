@@ -21,7 +21,14 @@ from pisrl.algorithm.fig3_imitation import (
     POLICY_TEACHER,
     policy_episode,
 )
-from pisrl.sim.helicopter import ACTION_SIZE, EPISODE_STEPS, MAX_NORMAL, OBS_SIZE, as_wind
+from pisrl.sim.helicopter import (
+    ACTION_SIZE,
+    EPISODE_STEPS,
+    MAX_NORMAL,
+    OBS_SIZE,
+    as_wind,
+    cached_wind_table,
+)
 
 
 def seed_sequence(seed) -> np.random.SeedSequence:
@@ -144,6 +151,7 @@ def _fly(data, theta, pid, coeffs, xi, noisy, steps, full_altitude, sums, counts
         obs,
         actions,
         case,
+        cached_wind_table(coeffs, steps),
     )
     return float(total), bool(crashed), int(n), int(teacher_steps)
 
