@@ -12,6 +12,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from pisrl.algorithm import casebase as cbm
+from pisrl.algorithm import casebase_index as index
 from pisrl.algorithm.casebase import CaseBase
 
 
@@ -105,8 +106,9 @@ def _append_all(data, points, deletions):
 @settings(max_examples=max(50, settings.default.max_examples // 2), deadline=None)
 @given(case_bases_and_queries())
 def test_a_batch_appended_without_index_upkeep_is_searched_exactly(example):
-    """Fig. 6 (d)'s path: additions with no rebuild (a buffer of any size, tombstones), then one
-    settle; the answers equal the brute force before and after it."""
+    """Fig. 6 (d)'s path: additions and deletions with no rebuild check (any number of changes
+    since the last build), then one settle; the answers equal the brute force before and after
+    it."""
     dim, points, deletions, queries, leaf, min_buffer = example
     start = len(points) // 3
     base = build(dim, points[:start], [], leaf, min_buffer)
@@ -116,7 +118,7 @@ def test_a_batch_appended_without_index_upkeep_is_searched_exactly(example):
     for settle in (False, True):
         if settle:
             cbm.settle_index(base.data)
-            assert base.data.meta[cbm.M_BUF_N] <= min_buffer
+            assert not index.stale(base.data)
         for q in queries:
             got = base.nearest(q)
             want_id, want_d = reference_nearest(base.states, base.ids, q)
@@ -216,7 +218,7 @@ def test_compiled_kernels_can_query_and_add_online():
     base.reserve(len(points))
     found = _kernel_adds_and_queries(base.data, points)
     assert len(base) == len(set(found.tolist()))
-    assert base.data.meta[cbm.M_REBUILDS] > 1  # the buffer filled and the tree was rebuilt
+    assert base.data.tree_meta[index.T_REBUILDS] > 1  # the changes added up to rebuilds
     # Each step's case is the nearest within θ at that step, or the one it created.
     check = CaseBase(4, 1, capacity=8)
     for k, p in enumerate(points):
@@ -225,23 +227,55 @@ def test_compiled_kernels_can_query_and_add_online():
         assert cid == found[k]
 
 
+def check_tree(base: CaseBase) -> None:
+    """The tree's invariants: every live case in exactly one leaf entry, where ``slot_leaf`` /
+    ``slot_pos`` say; each node's head box holds every case below it; children after parents."""
+    d = base.data
+    n_nodes, n_leaves = int(d.tree_meta[index.T_NODES]), int(d.tree_meta[index.T_LEAVES])
+    entries = []
+    for leaf in range(n_leaves):
+        for j in range(d.leaf_count[leaf]):
+            slot = d.tree_slot[leaf, j]
+            assert d.ids[slot] == d.tree_id[leaf, j] >= 0
+            assert (d.slot_leaf[slot], d.slot_pos[slot]) == (leaf, j)
+            np.testing.assert_array_equal(d.tree_points[leaf, :, j], d.states[slot])
+            entries.append(int(slot))
+    assert sorted(entries) == sorted(base.slots.tolist())
+    head = d.node_box.shape[1] // 2
+
+    def below(node):
+        left = d.node_left[node]
+        if left < 0:
+            leaf = -1 - left
+            return d.tree_points[leaf, :head, : d.leaf_count[leaf]].T
+        assert left > node and left + 1 < n_nodes
+        return np.concatenate([below(left), below(left + 1)])
+
+    for node in range(n_nodes):
+        pts = below(node)
+        lo, hi = d.node_box[node, :head], d.node_box[node, head:]
+        assert np.all(pts >= lo) and np.all(pts <= hi)
+    cbm.check_data(d)
+
+
 def test_the_kd_tree_boxes_hold_their_cases():
     rng = np.random.default_rng(1)
     base = CaseBase.from_arrays(rng.normal(size=(5000, 12)), np.zeros((5000, 4)), leaf_size=7)
     d = base.data
-    n_nodes = int(d.meta[cbm.M_NODES])
-    assert d.meta[cbm.M_TREE_N] == 5000
-    for node in range(n_nodes):
-        lo, hi = d.node_start[node], d.node_end[node]
-        pts = d.tree_points[lo:hi]
-        assert np.all(pts >= d.node_lo[node]) and np.all(pts <= d.node_hi[node])
-        left = d.node_left[node]
-        if left >= 0:
-            assert d.node_start[left] == lo and d.node_end[left + 1] == hi
-            assert d.node_end[left] == d.node_start[left + 1]
-        else:
-            assert hi - lo <= 7
-    assert sorted(d.tree_slot[:5000].tolist()) == list(range(5000))
+    check_tree(base)
+    assert np.all(d.leaf_count[: d.tree_meta[index.T_LEAVES]] <= 7)  # a build fills to 7
+    assert d.tree_meta[index.T_N] == 5000
+    # Insertions split full leaves, deletions leave holes: the invariants hold throughout.
+    base.reserve(3000)
+    for k in range(3000):
+        base.add(rng.normal(size=12) * 0.5, np.zeros(4))
+        if k % 3 == 0:
+            base.delete(int(rng.choice(base.ids)))
+        if k % 500 == 0:
+            check_tree(base)
+    check_tree(base)
+    q = rng.normal(size=12)
+    assert base.nearest(q).id == reference_nearest(base.states, base.ids, q)[0]
 
 
 # --------------------------------------------------------------------------------------------

@@ -26,8 +26,8 @@ The per-step loops of Fig. 3 and Fig. 6 (b) are compiled, so the storage is a
 :func:`nearest_within(data, s, theta)`           ``(slot, distance)`` if distance < θ, else
                                                  ``(−1, inf)``: the safety test, faster
 :func:`add_case(data, s, a, v, episode)`         new slot (needs capacity, see ``reserve``)
-:func:`append_case`, :func:`settle_index`        the same for a batch: the index is brought
-                                                 up to date once, after it
+:func:`append_case`, :func:`settle_index`        the same for a batch: the rebuild check
+                                                 once, after it
 :func:`replace_case(data, slot, a, v, episode)`  new action and value; the state stays
 :func:`mark_used(data, slot, episode)`           D2
 :func:`delete_slot(data, slot)`                  remove a case
@@ -47,39 +47,30 @@ move while its case lives, and :meth:`CaseBase.reserve` keeps every slot where i
 
 The index
 ---------
-Exact search over a few hundred to ~50 000 cases, one query per simulator step, with cases added
-online (Fig. 3 adds up to one per step):
-
-* a static **kd-tree** over most cases: median split on the widest side of the node's cell,
-  leaf buckets of at most ``leaf_size`` cases, a tight bounding box per node (computed bottom
-  up), the leaves' states copied contiguously;
-* a small **buffer** of the cases added since the tree was built, searched by brute force;
-* **tombstones** for deletions (the tree entry's id is cleared);
-* a rebuild of the tree (over every live case) when the buffer exceeds
-  ``max(min_buffer, tree size / buffer_ratio)`` or the tombstones an eighth of the tree, checked
-  after every add and every management call.
+Exact search over a few hundred to ~80 000 cases, one query per simulator step, with cases added
+and deleted online (Fig. 3 adds up to one per step, Fig. 6 (d) a batch after the episode): a
+**kd-tree** (:mod:`pisrl.algorithm.casebase_index`) whose leaves hold up to ``leaf_size`` cases
+after a build (median split on the head dimension of largest variance), stored dimension by
+dimension so that a leaf is scanned as vectors, with a box over the first six dimensions per
+node. A case is inserted into its leaf when it is added (a full leaf is split in two), and taken
+out of it when it is deleted; the tree is rebuilt (tight boxes again) once the insertions and
+deletions since its last build exceed ``max(min_buffer, size / buffer_ratio)``, checked by
+:func:`refresh_index` after every add and management call and by :func:`settle_index` after a
+batch and before an episode.
 
 The query is a depth-first branch-and-bound that starts from the previous query's answer (the
-*hint*: states along a trajectory are close, so its distance is already a tight bound), visits the
-nearer child first and prunes a node only when its box's lower bound is *strictly* larger than the
-best distance so far, so that every case tied with the best is still seen and the smallest id wins.
-The bound is exact in floating point: per dimension ``|q − box| ≤ |q − p|`` holds after rounding
-(rounding is monotonic) and the squared terms are summed in the same order as the distances. The
-box bound sums only the first six dimensions (the helicopter's velocities and positions, most of
-an Eq. 1 distance between visited states), a prefix of that same sum and so still a lower bound;
-a case's distance is abandoned after those six once it exceeds the best (the rest can only add).
-The search is therefore exactly the brute force of Eq. 1 (``tests/test_casebase.py`` proves it
-with hypothesis).
+*hint*: states along a trajectory are close, so its distance is often already a tight bound),
+visits the nearer child first and prunes a node only when its box's lower bound is *strictly*
+larger than the best distance so far, so that every case tied with the best is still seen and the
+smallest id wins. The bound is exact in floating point: per dimension ``|q − box| ≤ |q − p|``
+holds after rounding (rounding is monotonic) and the squared terms are summed in the same order
+as the distances. The box bound sums only the first six dimensions (the helicopter's velocities
+and positions, most of an Eq. 1 distance between visited states), a prefix of that same sum and
+so still a lower bound; a case's distance is completed over the other six only when its head sum
+is not above the best. The search is therefore exactly the brute force of Eq. 1
+(``tests/test_casebase.py`` proves it with hypothesis). The index is never saved.
 
-A batch of additions that no query interrupts (Fig. 6 (d)) uses :func:`append_case` and then
-:func:`settle_index` once, and every kernel that flies with a case base settles its index before
-its first query, so that no episode brute-forces a buffer of hundreds of recent cases.
-
-Measured (``tests/bench/test_bench_casebase.py``, 2-core VM, states the baseline visits on 2009
-MDP 1): one query ≈ 2.8 / 5.0 / 8.8 µs at 1 000 / 10 000 / 50 000 cases (brute force: 7 / 75 µs
-at 1 000 / 10 000); a 6000-step case-base-policy episode ≈ 3.6 / 5.7 / 8.2 µs per step, the
-simulator and teacher alone ≈ 1.2 µs. A rebuild costs ≈ 3.5 ms at 10 000 cases and ≈ 18 ms at
-50 000; an addition plus Fig. 4 at a full case base of 50 000 ≈ 50 µs amortised.
+Measured costs: ``tests/bench/test_bench_casebase.py``.
 """
 
 from __future__ import annotations
@@ -94,6 +85,7 @@ import numba
 import numpy as np
 
 from pisrl import validation
+from pisrl.algorithm import casebase_index as index
 from pisrl.experiments import storage
 
 # --------------------------------------------------------------------------------------------
@@ -104,29 +96,18 @@ M_LIVE = 0  # number of live cases |CB|
 M_NEXT_ID = 1  # the id the next added case receives
 M_HIGH = 2  # slots [0, M_HIGH) have held a case at some time
 M_FREE = 3  # number of entries on the free-slot stack
-M_TREE_N = 4  # entries in the kd-tree (live or tombstone)
-M_TREE_DEAD = 5  # tombstones in the kd-tree
-M_BUF_N = 6  # entries in the buffer (live or tombstone)
-M_NODES = 7  # nodes of the kd-tree
-M_LEAF = 8  # leaf size of the kd-tree
-M_MIN_BUF = 9  # rebuild when buffer + tombstones > max(M_MIN_BUF, tree size // M_RATIO)
-M_RATIO = 10
-M_HINT_SLOT = 11  # the previous query's answer (slot, id), the search's first bound
-M_HINT_ID = 12
-M_REBUILDS = 13  # number of tree builds (diagnostics)
-M_USED_LB = 14  # a lower bound of the smallest last_used among the live cases
-M_LRU_KEY = 15  # least-recently-used queue: the last_used its cases share,
-M_LRU_HEAD = 16  # its first entry not yet known to be stale,
-M_LRU_N = 17  # and its length (0: empty or invalid)
-N_META = 18
+M_USED_LB = 4  # a lower bound of the smallest last_used among the live cases
+M_LRU_KEY = 5  # least-recently-used queue: the last_used its cases share,
+M_LRU_HEAD = 6  # its first entry not yet known to be stale,
+M_LRU_N = 7  # and its length (0: empty or invalid)
+N_META = 8
 
 FORMAT = "pisrl.casebase"
 FORMAT_VERSION = 1
 
-DEFAULT_LEAF_SIZE = 12
+DEFAULT_LEAF_SIZE = 32
 DEFAULT_MIN_BUFFER = 64
-DEFAULT_BUFFER_RATIO = 64
-_STACK = 128  # depth-first stack of the query; the tree's depth is ≈ log2(n / leaf) + 1
+DEFAULT_BUFFER_RATIO = 2
 
 _I64_MAX = np.iinfo(np.int64).max
 _I64_MIN = np.iinfo(np.int64).min
@@ -143,13 +124,10 @@ class CaseBaseData(NamedTuple):
 
     Cases: ``states`` (C, n) float64, ``actions`` (C, m) float64, ``values`` (C,) float64,
     ``last_used`` (C,) int64 (episode), ``ids`` (C,) int64 (−1 = free slot). Free-slot stack
-    ``free`` (C,). Counters ``meta`` (:data:`N_META`,) int64 (the ``M_*`` indices). Index:
-    ``tree_points`` (C, n) (states in leaf order), ``tree_slot``/``tree_id`` (C,) (−1 id =
-    tombstone), ``tree_pos`` (C,) (position of a slot in the tree, −1 if absent), nodes
-    ``node_lo``/``node_hi`` (N, n) boxes, ``node_start``/``node_end``/``node_left`` (N,) (−1 left =
-    leaf; the right child is ``left + 1``), buffer ``buf_slot``/``buf_id`` (C,), ``buf_pos`` (C,),
-    scratch arrays ``work`` (C,) int64, ``stack_node`` / ``stack_bound`` for the query, and the
-    least-recently-used queue ``lru_slot`` / ``lru_id`` (C,) (:func:`least_recently_used`).
+    ``free`` (C,). Counters ``meta`` (:data:`N_META`,) int64 (the ``M_*`` indices). The kd-tree:
+    ``tree_meta`` and the ``tree_*``, ``leaf_count``, ``slot_*``, ``node_*``, ``work``,
+    ``scratch`` and ``stack_*`` arrays (:mod:`pisrl.algorithm.casebase_index` describes them).
+    The least-recently-used queue ``lru_slot`` / ``lru_id`` (C,) (:func:`least_recently_used`).
     ``uses`` (C,) int64 is the D18 use counter, or an empty array when it is off (its length is
     the switch, so the compiled functions need no extra argument).
     """
@@ -161,30 +139,25 @@ class CaseBaseData(NamedTuple):
     ids: np.ndarray
     free: np.ndarray
     meta: np.ndarray
+    tree_meta: np.ndarray
     tree_points: np.ndarray
     tree_slot: np.ndarray
     tree_id: np.ndarray
-    tree_pos: np.ndarray
-    node_lo: np.ndarray
-    node_hi: np.ndarray
-    node_start: np.ndarray
-    node_end: np.ndarray
+    leaf_count: np.ndarray
+    slot_leaf: np.ndarray
+    slot_pos: np.ndarray
+    node_box: np.ndarray
     node_left: np.ndarray
-    buf_slot: np.ndarray
-    buf_id: np.ndarray
-    buf_pos: np.ndarray
+    node_dim: np.ndarray
+    node_split: np.ndarray
+    node_depth: np.ndarray
     work: np.ndarray
+    scratch: np.ndarray
     stack_node: np.ndarray
     stack_bound: np.ndarray
     lru_slot: np.ndarray
     lru_id: np.ndarray
     uses: np.ndarray
-
-
-def _max_nodes(capacity: int, leaf_size: int) -> int:
-    # A node with more than `leaf_size` cases is split into halves, so every leaf holds at least
-    # (leaf_size + 1) // 2 cases: at most capacity / that leaves, and 2·leaves − 1 nodes.
-    return 2 * (capacity // max(1, (leaf_size + 1) // 2)) + 3
 
 
 def allocate(
@@ -200,13 +173,7 @@ def allocate(
     """An empty :class:`CaseBaseData` with room for ``capacity`` cases (``track_uses``: with
     the D18 use counter)."""
     capacity = max(1, int(capacity))
-    nodes = _max_nodes(capacity, leaf_size)
     meta = np.zeros(N_META, dtype=np.int64)
-    meta[M_LEAF] = leaf_size
-    meta[M_MIN_BUF] = min_buffer
-    meta[M_RATIO] = buffer_ratio
-    meta[M_HINT_SLOT] = -1
-    meta[M_HINT_ID] = -1
     meta[M_USED_LB] = _I64_MIN
     i64 = np.int64
     return CaseBaseData(
@@ -217,21 +184,7 @@ def allocate(
         ids=np.full(capacity, -1, dtype=i64),
         free=np.zeros(capacity, dtype=i64),
         meta=meta,
-        tree_points=np.zeros((capacity, n_state)),
-        tree_slot=np.full(capacity, -1, dtype=i64),
-        tree_id=np.full(capacity, -1, dtype=i64),
-        tree_pos=np.full(capacity, -1, dtype=i64),
-        node_lo=np.zeros((nodes, n_state)),
-        node_hi=np.zeros((nodes, n_state)),
-        node_start=np.zeros(nodes, dtype=i64),
-        node_end=np.zeros(nodes, dtype=i64),
-        node_left=np.full(nodes, -1, dtype=i64),
-        buf_slot=np.full(capacity, -1, dtype=i64),
-        buf_id=np.full(capacity, -1, dtype=i64),
-        buf_pos=np.full(capacity, -1, dtype=i64),
-        work=np.zeros(capacity, dtype=i64),
-        stack_node=np.zeros(_STACK, dtype=i64),
-        stack_bound=np.zeros(_STACK),
+        **index.allocate(capacity, n_state, leaf_size, min_buffer, buffer_ratio),
         lru_slot=np.zeros(capacity, dtype=i64),
         lru_id=np.zeros(capacity, dtype=i64),
         uses=np.zeros(capacity if track_uses else 0, dtype=i64),
@@ -275,145 +228,6 @@ def _sq_dist(points, row, s):
     return acc
 
 
-@numba.njit(cache=True, inline="always")
-def _box_bound(lo, hi, node, s):
-    """Squared distance from ``s`` to the box ``[lo[node], hi[node]]``: a lower bound of the
-    squared distance of every case in the node (branch-free: max(lo − x, x − hi, 0) per axis)."""
-    acc = 0.0
-    for i in range(s.shape[0]):
-        x = s[i]
-        d = max(max(lo[node, i] - x, x - hi[node, i]), 0.0)
-        acc += d * d
-    return acc
-
-
-#: The search's pruning reads the first ``_HEAD`` dimensions first: the helicopter's velocities
-#: and positions, which carry most of an Eq. 1 distance between the states a trajectory visits.
-_HEAD = 6
-
-
-@numba.njit(cache=True, inline="always")
-def _head_box_bound(lo, hi, node, s):
-    """A lower bound of :func:`_box_bound`: its sum over the first ``_HEAD`` dimensions only.
-
-    The terms are the same and non-negative and the sum runs in the same order, so rounding
-    (monotonic) keeps it ≤ the whole bound, hence ≤ the squared distance of every case in the node:
-    pruning on it is exact. Half the work per node, nearly the same pruning."""
-    acc = 0.0
-    for i in range(min(_HEAD, s.shape[0])):
-        x = s[i]
-        d = max(max(lo[node, i] - x, x - hi[node, i]), 0.0)
-        acc += d * d
-    return acc
-
-
-@numba.njit(cache=True, inline="always")
-def _sq_dist_below(points, row, s, best):
-    """:func:`_sq_dist` when it is ≤ ``best``; otherwise some value > ``best``, found sooner.
-
-    The sum runs in the same order as :func:`_sq_dist` and adds non-negative terms, which rounding
-    keeps monotonic: a partial sum above ``best`` after the first ``_HEAD`` dimensions proves the
-    whole one is, and most cases that cannot win stop there."""
-    n = s.shape[0]
-    head = min(_HEAD, n)
-    acc = 0.0
-    for i in range(head):
-        d = points[row, i] - s[i]
-        acc += d * d
-    if acc > best:
-        return acc
-    for i in range(head, n):
-        d = points[row, i] - s[i]
-        acc += d * d
-    return acc
-
-
-@numba.njit(cache=True)
-def _search(data, s, bound):
-    """The case nearest to ``s`` among those with squared distance ≤ ``bound`` (ties: smaller id).
-
-    Returns ``(slot, squared distance)``, or ``(−1, bound)`` when no case is that near.
-    """
-    meta = data.meta
-    states = data.states
-    ids = data.ids
-    best = bound
-    best_slot = -1
-    best_id = _I64_MAX
-    # The previous answer, if still live, bounds the search from the start.
-    hint = meta[M_HINT_SLOT]
-    if hint >= 0 and ids[hint] == meta[M_HINT_ID]:
-        d = _sq_dist(states, hint, s)
-        if d <= best:
-            best = d
-            best_slot = hint
-            best_id = meta[M_HINT_ID]
-    # Buffer of recent additions: brute force.
-    buf_slot = data.buf_slot
-    buf_id = data.buf_id
-    for j in range(meta[M_BUF_N]):
-        cid = buf_id[j]
-        if cid < 0:
-            continue
-        slot = buf_slot[j]
-        d = _sq_dist_below(states, slot, s, best)
-        if d < best or (d == best and cid < best_id):
-            best = d
-            best_slot = slot
-            best_id = cid
-    # kd-tree: depth first, nearer child first, prune only on a strictly larger bound.
-    if meta[M_TREE_N] > 0:
-        lo = data.node_lo
-        hi = data.node_hi
-        node_left = data.node_left
-        node_start = data.node_start
-        node_end = data.node_end
-        points = data.tree_points
-        tree_id = data.tree_id
-        tree_slot = data.tree_slot
-        stack_node = data.stack_node
-        stack_bound = data.stack_bound
-        stack_node[0] = 0
-        stack_bound[0] = _head_box_bound(lo, hi, 0, s)
-        top = 1
-        while top > 0:
-            top -= 1
-            node = stack_node[top]
-            if stack_bound[top] > best:
-                continue
-            left = node_left[node]
-            if left < 0:
-                for j in range(node_start[node], node_end[node]):
-                    cid = tree_id[j]
-                    if cid < 0:
-                        continue
-                    d = _sq_dist_below(points, j, s, best)
-                    if d < best or (d == best and cid < best_id):
-                        best = d
-                        best_slot = tree_slot[j]
-                        best_id = cid
-                continue
-            b_left = _head_box_bound(lo, hi, left, s)
-            b_right = _head_box_bound(lo, hi, left + 1, s)
-            # Push the farther child first so that the nearer one is searched first.
-            if b_left <= b_right:
-                near, b_near, far, b_far = left, b_left, left + 1, b_right
-            else:
-                near, b_near, far, b_far = left + 1, b_right, left, b_left
-            if b_far <= best:
-                stack_node[top] = far
-                stack_bound[top] = b_far
-                top += 1
-            if b_near <= best:
-                stack_node[top] = near
-                stack_bound[top] = b_near
-                top += 1
-    if best_slot >= 0:
-        meta[M_HINT_SLOT] = best_slot
-        meta[M_HINT_ID] = best_id
-    return best_slot, best
-
-
 @numba.njit(cache=True)
 def nearest(data, s):
     """The case nearest to ``s`` by Eq. 1: ``(slot, distance)``; ``(−1, inf)`` if CB is empty.
@@ -423,7 +237,7 @@ def nearest(data, s):
     """
     if data.meta[M_LIVE] == 0:
         return -1, np.inf
-    slot, sq = _search(data, s, np.inf)
+    slot, sq = index.search(data, s, np.inf)
     return slot, math.sqrt(sq)
 
 
@@ -436,7 +250,7 @@ def nearest_within(data, s, theta):
     if data.meta[M_LIVE] == 0 or not theta > 0.0:
         return -1, np.inf
     # Search a little beyond θ² so that rounding cannot drop a case with √d < θ, then test √d < θ.
-    slot, sq = _search(data, s, theta * theta * (1.0 + 1e-9))
+    slot, sq = index.search(data, s, theta * theta * (1.0 + 1e-9))
     if slot < 0:
         return -1, np.inf
     dist = math.sqrt(sq)
@@ -445,181 +259,26 @@ def nearest_within(data, s, theta):
     return -1, np.inf
 
 
-@numba.njit(cache=True, inline="always")
-def _swap_rows(points, slots, ids, i, j):
-    for d in range(points.shape[1]):
-        tmp = points[i, d]
-        points[i, d] = points[j, d]
-        points[j, d] = tmp
-    tmp = slots[i]
-    slots[i] = slots[j]
-    slots[j] = tmp
-    tmp = ids[i]
-    ids[i] = ids[j]
-    ids[j] = tmp
-
-
-@numba.njit(cache=True)
-def _select(points, slots, ids, dim, lo, hi, k):
-    """Reorder rows ``lo … hi`` so that row ``k`` holds the k-th smallest ``points[·, dim]``,
-    smaller-or-equal keys before it and larger-or-equal after it (Hoare's FIND)."""
-    while hi > lo:
-        a = points[lo, dim]
-        b = points[(lo + hi) // 2, dim]
-        c = points[hi, dim]
-        if a > b:
-            a, b = b, a
-        if b > c:
-            b = c
-            if a > b:
-                b = a
-        pivot = b
-        i = lo
-        j = hi
-        while i <= j:
-            while points[i, dim] < pivot:
-                i += 1
-            while points[j, dim] > pivot:
-                j -= 1
-            if i <= j:
-                _swap_rows(points, slots, ids, i, j)
-                i += 1
-                j -= 1
-        if k <= j:
-            hi = j
-        elif k >= i:
-            lo = i
-        else:
-            return
-
-
-@numba.njit(cache=True)
-def _leaf_box(points, lo, hi, node, start, end):
-    """``lo[node]``, ``hi[node]`` ← the bounding box of ``points[start:end]``."""
-    for i in range(points.shape[1]):
-        lo[node, i] = points[start, i]
-        hi[node, i] = points[start, i]
-    for j in range(start + 1, end):
-        for i in range(points.shape[1]):
-            x = points[j, i]
-            if x < lo[node, i]:
-                lo[node, i] = x
-            if x > hi[node, i]:
-                hi[node, i] = x
-
-
 @numba.njit(cache=True)
 def rebuild_index(data):
-    """Build the kd-tree over every live case and empty the buffer."""
-    meta = data.meta
-    states = data.states
-    ids = data.ids
-    points = data.tree_points
-    tree_slot = data.tree_slot
-    tree_id = data.tree_id
-    lo = data.node_lo
-    hi = data.node_hi
-    n_state = states.shape[1]
-    leaf = meta[M_LEAF]
-    # Clear the old index.
-    for j in range(meta[M_TREE_N]):
-        data.tree_pos[tree_slot[j]] = -1
-    for j in range(meta[M_BUF_N]):
-        data.buf_pos[data.buf_slot[j]] = -1
-    meta[M_BUF_N] = 0
-    meta[M_TREE_DEAD] = 0
-    # The live cases, copied contiguously (the build reorders these rows in place).
-    n = 0
-    for slot in range(meta[M_HIGH]):
-        if ids[slot] >= 0:
-            for i in range(n_state):
-                points[n, i] = states[slot, i]
-            tree_slot[n] = slot
-            tree_id[n] = ids[slot]
-            n += 1
-    meta[M_TREE_N] = n
-    meta[M_REBUILDS] += 1
-    meta[M_NODES] = 0
-    if n == 0:
-        return
-    # Top down, breadth first: split a node of more than `leaf` cases at the median of the widest
-    # side of its cell (the region its parent's split leaves it; the root's cell is the cases'
-    # box). node_lo/node_hi hold the cells until the tight boxes replace them below.
-    node_start = data.node_start
-    node_end = data.node_end
-    node_left = data.node_left
-    _leaf_box(points, lo, hi, 0, 0, n)
-    node_start[0] = 0
-    node_end[0] = n
-    n_nodes = 1
-    node = 0
-    while node < n_nodes:
-        start = node_start[node]
-        end = node_end[node]
-        node_left[node] = -1
-        if end - start > leaf:
-            dim = 0
-            width = -1.0
-            for i in range(n_state):
-                w = hi[node, i] - lo[node, i]
-                if w > width:
-                    width = w
-                    dim = i
-            if width > 0.0:
-                mid = (start + end) // 2
-                _select(points, tree_slot, tree_id, dim, start, end - 1, mid)
-                split = points[mid, dim]
-                left = n_nodes
-                node_left[node] = left
-                n_nodes += 2
-                for child in (left, left + 1):
-                    for i in range(n_state):
-                        lo[child, i] = lo[node, i]
-                        hi[child, i] = hi[node, i]
-                hi[left, dim] = split
-                lo[left + 1, dim] = split
-                node_start[left] = start
-                node_end[left] = mid
-                node_start[left + 1] = mid
-                node_end[left + 1] = end
-        node += 1
-    meta[M_NODES] = n_nodes
-    # Bottom up: the tight box of each leaf's cases, then of each node's two children.
-    for node in range(n_nodes - 1, -1, -1):
-        left = node_left[node]
-        if left < 0:
-            _leaf_box(points, lo, hi, node, node_start[node], node_end[node])
-        else:
-            for i in range(n_state):
-                lo[node, i] = min(lo[left, i], lo[left + 1, i])
-                hi[node, i] = max(hi[left, i], hi[left + 1, i])
-    for j in range(n):
-        data.tree_pos[tree_slot[j]] = j
+    """Build the kd-tree over every live case."""
+    index.build(data, data.meta[M_HIGH])
 
 
 @numba.njit(cache=True)
 def refresh_index(data):
-    """Rebuild the kd-tree when the buffer holds more than ``max(min_buffer, tree size /
-    buffer_ratio)`` cases, or when more than an eighth of the tree's entries are tombstones."""
-    meta = data.meta
-    limit = max(meta[M_MIN_BUF], meta[M_TREE_N] // meta[M_RATIO])
-    if (
-        meta[M_BUF_N] > limit
-        or meta[M_TREE_DEAD] > meta[M_TREE_N] // 8
-        or meta[M_BUF_N] >= data.buf_slot.shape[0]
-    ):
+    """Rebuild the kd-tree when the insertions and deletions since its last build exceed
+    ``max(min_buffer, size at that build / buffer_ratio)`` (its boxes, widened by insertions and
+    kept by deletions, are then tight again)."""
+    if index.stale(data):
         rebuild_index(data)
 
 
 @numba.njit(cache=True)
 def settle_index(data):
-    """Rebuild the kd-tree unless the buffer holds at most ``min_buffer`` cases and at most an
-    eighth of the tree's entries are tombstones: the call after a batch of additions and
-    deletions (Fig. 6 (d)) that no query interrupts, so that the queries of the next episode find
-    almost every case in the tree instead of the brute-forced buffer."""
-    meta = data.meta
-    if meta[M_BUF_N] > meta[M_MIN_BUF] or meta[M_TREE_DEAD] > meta[M_TREE_N] // 8:
-        rebuild_index(data)
+    """:func:`refresh_index`, called after a batch of additions and deletions (Fig. 6 (d)) that no
+    query interrupts and before the first query of an episode."""
+    refresh_index(data)
 
 
 @numba.njit(cache=True)
@@ -636,9 +295,9 @@ def add_case(data, s, a, v, episode):
 
 @numba.njit(cache=True)
 def append_case(data, s, a, v, episode):
-    """:func:`add_case` without the index upkeep: the case joins the buffer whatever its size.
-    For a batch of additions with no query in between; call :func:`settle_index` (or
-    :func:`refresh_index`) after the batch. Queries stay exact in between, only slower."""
+    """:func:`add_case` without the rebuild check: for a batch of additions with no query in
+    between; call :func:`settle_index` (or :func:`refresh_index`) after the batch. The case
+    enters the tree at once, so queries stay exact in between."""
     meta = data.meta
     if meta[M_FREE] > 0:
         meta[M_FREE] -= 1
@@ -665,11 +324,7 @@ def append_case(data, s, a, v, episode):
         meta[M_USED_LB] = episode
     if episode < meta[M_LRU_KEY]:
         meta[M_LRU_N] = 0
-    j = meta[M_BUF_N]
-    data.buf_slot[j] = slot
-    data.buf_id[j] = cid
-    data.buf_pos[slot] = j
-    meta[M_BUF_N] = j + 1
+    index.insert(data, slot, meta[M_HIGH])
     return slot
 
 
@@ -680,15 +335,7 @@ def delete_slot(data, slot):
     if slot < 0 or slot >= data.ids.shape[0] or data.ids[slot] < 0:
         raise ValueError("delete_slot: the slot holds no case")
     data.ids[slot] = -1
-    j = data.tree_pos[slot]
-    if j >= 0:
-        data.tree_id[j] = -1
-        data.tree_pos[slot] = -1
-        meta[M_TREE_DEAD] += 1
-    j = data.buf_pos[slot]
-    if j >= 0:
-        data.buf_id[j] = -1
-        data.buf_pos[slot] = -1
+    index.remove(data, slot)
     data.free[meta[M_FREE]] = slot
     meta[M_FREE] += 1
     meta[M_LIVE] -= 1
@@ -802,7 +449,9 @@ class CaseBase:
 
     ``n_state`` and ``n_action`` are the sizes of s and a (12 and 4 for the helicopter);
     ``capacity`` the initial number of slots (it grows with :meth:`reserve`). The index
-    parameters (``leaf_size``, ``min_buffer``, ``buffer_ratio``) change speed, never answers.
+    parameters change speed, never answers: ``leaf_size`` (the cases of a leaf after a build) and
+    ``min_buffer`` / ``buffer_ratio`` (the tree is rebuilt once the insertions and deletions since
+    its last build exceed ``max(min_buffer, size / buffer_ratio)``).
     ``track_uses`` switches on the D18 use counter (:attr:`track_uses`).
 
     The properties ``states`` (n, 12), ``actions`` (n, 4), ``values`` (n,), ``last_used`` (n,)
@@ -976,23 +625,23 @@ class CaseBase:
         if free >= n:
             return
         new_cap = max(2 * self.capacity, len(self) + int(n))
-        meta = d.meta
+        tree = d.tree_meta
         new = allocate(
             new_cap,
             self.n_state,
             self.n_action,
-            leaf_size=int(meta[M_LEAF]),
-            min_buffer=int(meta[M_MIN_BUF]),
-            buffer_ratio=int(meta[M_RATIO]),
+            leaf_size=int(tree[index.T_LEAF]),
+            min_buffer=int(tree[index.T_MIN_CHANGES]),
+            buffer_ratio=int(tree[index.T_RATIO]),
             track_uses=self.track_uses,
         )
         cap = self.capacity
         for name in _ARRAYS + ("free",) + (("uses",) if self.track_uses else ()):
             getattr(new, name)[:cap] = getattr(d, name)
-        new.meta[:] = meta
-        new.meta[M_TREE_N] = 0
-        new.meta[M_BUF_N] = 0
+        new.meta[:] = d.meta
         new.meta[M_LRU_N] = 0
+        for k in (index.T_REBUILDS, index.T_GEOMETRY):
+            new.tree_meta[k] = tree[k]
         rebuild_index(new)
         self._data = new
 
@@ -1210,22 +859,21 @@ class CaseBase:
 # --------------------------------------------------------------------------------------------
 # The boundary check of every function that flies a case base
 # --------------------------------------------------------------------------------------------
-_FLOAT_CASE_ARRAYS = ("states", "actions", "values", "tree_points")
-_INT_CASE_ARRAYS = (
-    "last_used", "ids", "free", "tree_slot", "tree_id", "tree_pos",
-    "buf_slot", "buf_id", "buf_pos", "work", "lru_slot", "lru_id",
-)  # fmt: skip
+_FLOAT_FIELDS = ("states", "actions", "values", "tree_points", "node_box", "node_split",
+                 "scratch", "stack_bound")  # fmt: skip
+_PER_SLOT = ("values", "last_used", "ids", "free", "slot_leaf", "slot_pos", "work", "lru_slot",
+             "lru_id")  # fmt: skip
 
 
 def check_data(data, name: str = "case_base", *, deep: bool = True) -> CaseBaseData:
     """Check that ``data`` is a consistent :class:`CaseBaseData` before a kernel reads it.
 
     Every array must be C-contiguous, of its dtype and of the size the others imply (capacity
-    C, state size n, action size m, node count N) and the counters in ``meta`` must lie within
-    the arrays (O(1)); with ``deep``, also the slots that the free list and the index name must
-    exist and the live cases be finite (O(C), vectorised: a few ms at 50 000 cases), so that no
-    compiled operation reads or writes outside the arrays. ``ValueError`` naming ``name``
-    otherwise.
+    C, state size n, action size m, leaves L of room B, nodes N) and the counters in ``meta`` and
+    ``tree_meta`` must lie within the arrays (O(1)); with ``deep``, also the slots that the free
+    list and the index name must exist, the tree's nodes must form a tree of bounded depth and
+    the live cases be finite (O(C), vectorised: a few ms at 50 000 cases), so that no compiled
+    operation reads or writes outside the arrays. ``ValueError`` naming ``name`` otherwise.
     """
     if not isinstance(data, CaseBaseData):
         raise TypeError(
@@ -1241,63 +889,91 @@ def check_data(data, name: str = "case_base", *, deep: bool = True) -> CaseBaseD
             raise bad(f"{field} must be a C-contiguous numpy array")
         if not arr.flags.writeable:
             raise bad(f"{field} must be writeable")
-    states, actions = data.states, data.actions
+    states, actions, points = data.states, data.actions, data.tree_points
     if states.ndim != 2 or actions.ndim != 2 or len(actions) != len(states):
         raise bad(f"states {states.shape} and actions {actions.shape} must be (C, n) and (C, m)")
+    if points.ndim != 3 or data.node_box.ndim != 2:
+        raise bad(f"tree_points {points.shape} and node_box {data.node_box.shape} must be "
+                  f"(L, n, B) and (N, 2h)")  # fmt: skip
     cap, n_state = states.shape
-    nodes = data.node_lo.shape[0] if data.node_lo.ndim == 2 else -1
+    leaves, room = points.shape[0], points.shape[2]
+    nodes, head = data.node_box.shape[0], min(index.HEAD, n_state)
     shapes = {
-        "states": (cap, n_state), "actions": (cap, actions.shape[1]), "values": (cap,),
-        "tree_points": (cap, n_state), "node_lo": (nodes, n_state), "node_hi": (nodes, n_state),
-        "node_start": (nodes,), "node_end": (nodes,), "node_left": (nodes,), "meta": (N_META,),
-        "stack_node": (_STACK,), "stack_bound": (_STACK,),
-        **{k: (cap,) for k in _INT_CASE_ARRAYS},
+        "states": (cap, n_state), "actions": (cap, actions.shape[1]), "meta": (N_META,),
+        "tree_meta": (index.N_TREE_META,), "tree_points": (leaves, n_state, room),
+        "tree_slot": (leaves, room), "tree_id": (leaves, room), "leaf_count": (leaves,),
+        "node_box": (nodes, 2 * head), "node_left": (nodes,),
+        "node_dim": (nodes,), "node_split": (nodes,), "node_depth": (nodes,),
+        "scratch": (room,), "stack_node": (index.STACK,), "stack_bound": (index.STACK,),
+        **{k: (cap,) for k in _PER_SLOT},
     }  # fmt: skip
-    floats = set(_FLOAT_CASE_ARRAYS) | {"node_lo", "node_hi", "stack_bound"}
     for field, shape in shapes.items():
         arr = getattr(data, field)
-        dtype = np.float64 if field in floats else np.int64
+        dtype = np.float64 if field in _FLOAT_FIELDS else np.int64
         if arr.shape != shape or arr.dtype != dtype:
             raise bad(f"{field} must be a {np.dtype(dtype)} array of shape {shape}, got "
                       f"{arr.dtype} {arr.shape}")  # fmt: skip
-    if cap < 1 or nodes < 1:
-        raise bad(f"it has no room (capacity {cap}, {nodes} index nodes)")
-    meta = data.meta
+    if cap < 1 or leaves < 1 or nodes < 1 or room < 1:
+        raise bad(f"it has no room (capacity {cap}, {leaves} leaves of {room}, {nodes} nodes)")
+    meta, tree = data.meta, data.tree_meta
     limits = {
-        M_LIVE: (0, cap), M_HIGH: (0, cap), M_FREE: (0, cap), M_TREE_N: (0, cap),
-        M_TREE_DEAD: (0, cap), M_BUF_N: (0, cap), M_NODES: (0, nodes), M_LEAF: (1, _I64_MAX),
-        M_MIN_BUF: (1, _I64_MAX), M_RATIO: (1, _I64_MAX), M_HINT_SLOT: (-1, cap - 1),
-        M_LRU_HEAD: (0, cap), M_LRU_N: (0, cap), M_NEXT_ID: (0, _I64_MAX),
+        M_LIVE: (0, cap), M_HIGH: (0, cap), M_FREE: (0, cap), M_LRU_HEAD: (0, cap),
+        M_LRU_N: (0, cap), M_NEXT_ID: (0, _I64_MAX),
     }  # fmt: skip
-    for index, (lo, hi) in limits.items():
-        if not lo <= meta[index] <= hi:
-            raise bad(f"counter meta[{index}] = {meta[index]} is outside [{lo}, {hi}]")
+    tree_limits = {
+        index.T_N: (0, cap), index.T_NODES: (0, nodes), index.T_LEAVES: (0, leaves),
+        index.T_LEAF: (1, _I64_MAX), index.T_MIN_CHANGES: (1, _I64_MAX),
+        index.T_RATIO: (1, _I64_MAX), index.T_HINT_SLOT: (-1, cap - 1),
+        index.T_DEPTH: (0, index.MAX_DEPTH),
+    }  # fmt: skip
+    for counters, which, table in ((meta, "meta", limits), (tree, "tree_meta", tree_limits)):
+        for k, (lo, hi) in table.items():
+            if not lo <= counters[k] <= hi:
+                raise bad(f"counter {which}[{k}] = {counters[k]} is outside [{lo}, {hi}]")
     if meta[M_LIVE] > meta[M_HIGH] or meta[M_LIVE] + meta[M_FREE] != meta[M_HIGH]:
         raise bad("its live, free and used slot counts disagree")
+    if tree[index.T_N] != meta[M_LIVE] or (meta[M_LIVE] > 0) != (tree[index.T_NODES] > 0):
+        raise bad("its kd-tree does not hold its live cases")
     if not deep:
         return data
-    high, tree_n, buf_n, n_nodes = meta[M_HIGH], meta[M_TREE_N], meta[M_BUF_N], meta[M_NODES]
+    high, n_nodes, n_leaves = meta[M_HIGH], tree[index.T_NODES], tree[index.T_LEAVES]
 
     def slots_ok(slots) -> bool:
         return bool(np.all((slots >= 0) & (slots < high)))
 
+    count = data.leaf_count[:n_leaves]
+    used = np.arange(room) < count[:, None]
     if not (
-        slots_ok(data.free[: meta[M_FREE]])
-        and slots_ok(data.tree_slot[:tree_n])
-        and slots_ok(data.buf_slot[:buf_n])
+        np.all((count >= 0) & (count <= room))
+        and slots_ok(data.free[: meta[M_FREE]])
+        and slots_ok(data.tree_slot[:n_leaves][used])
         and slots_ok(data.lru_slot[: meta[M_LRU_N]])
+        and np.all((data.slot_leaf >= -1) & (data.slot_leaf < n_leaves))
+        and np.all((data.slot_pos >= -1) & (data.slot_pos < room))
     ):
         raise bad("its free list or index names slots that do not exist")
     if np.count_nonzero(data.ids[:high] >= 0) != meta[M_LIVE] or np.any(data.ids[high:] >= 0):
         raise bad("its ids disagree with its count of live cases")
     if n_nodes:
-        start, end = data.node_start[:n_nodes], data.node_end[:n_nodes]
-        left = data.node_left[:n_nodes]
-        if not (
-            np.all((start >= 0) & (start <= end) & (end <= tree_n))
-            and np.all((left == -1) | ((left > 0) & (left + 1 < n_nodes)))
-        ):
-            raise bad("its kd-tree nodes point outside the tree")
+        left, depth = data.node_left[:n_nodes], data.node_depth[:n_nodes]
+        inner = np.flatnonzero(left >= 0)
+        kids = left[inner]
+        ok = (
+            np.all((left >= 0) | (-1 - left < n_leaves))
+            and np.all((kids > inner) & (kids + 1 < n_nodes))
+            and np.all((data.node_dim[inner] >= 0) & (data.node_dim[inner] < head))
+            and depth[0] == 0
+            and np.all((depth >= 0) & (depth <= index.MAX_DEPTH))
+            and np.all(depth[kids] == depth[inner] + 1)
+            and np.all(depth[kids + 1] == depth[inner] + 1)
+        )
+        if ok:  # every node but the root is the child of exactly one node
+            parents = np.zeros(n_nodes, dtype=np.int64)
+            np.add.at(parents, kids, 1)
+            np.add.at(parents, kids + 1, 1)
+            ok = parents[0] == 0 and bool(np.all(parents[1:] == 1))
+        if not ok:
+            raise bad("its kd-tree nodes do not form a tree within the arrays")
     # Every slot ever used: a deleted case's row keeps its (finite) numbers.
     if not (np.isfinite(states[:high]).all() and np.isfinite(actions[:high]).all()):
         raise bad("states and actions must be finite")
