@@ -12,6 +12,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from pisrl.algorithm import casebase as cbm
+from pisrl.algorithm import casebase_cells as cells
 from pisrl.algorithm import casebase_index as index
 from pisrl.algorithm.casebase import CaseBase
 
@@ -92,6 +93,48 @@ def test_the_safety_test_is_nearest_then_distance_below_theta(example, theta):
             assert within == full
         else:
             assert within.id == -1 and within.distance == math.inf
+
+
+@settings(max_examples=max(100, settings.default.max_examples), deadline=None)
+@given(
+    case_bases_and_queries(),
+    st.floats(0.01, 30.0, allow_nan=False),
+    st.sampled_from(cells.ALPHAS),
+    st.floats(0.0, 1.0, allow_nan=False),
+)
+def test_the_cell_lists_answer_as_the_brute_force(example, theta, alpha, jitter):
+    """The θ-cell lists (a read-only index) give the brute force's answers: the nearest case
+    within θ or any smaller bound, and the nearest case at all, ties by id, the same distance."""
+    dim, points, deletions, queries, leaf, min_buffer = example
+    base = build(dim, points, deletions, leaf, min_buffer)
+    fast = base.data._replace(**cells.build(base.data, theta, alpha))
+    # Queries at and near the cases, where the lists decide, and the drawn ones.
+    near = [np.asarray(p, dtype=float) + jitter * theta * np.sign(np.sin(np.arange(dim) + k))
+            for k, p in enumerate(points[:6])]  # fmt: skip
+    for q in [np.asarray(q, dtype=float) for q in queries] + near:
+        want_id, want_d = reference_nearest(base.states, base.ids, q)
+        slot, dist = cbm.nearest(fast, q)
+        assert (base.data.ids[slot] if slot >= 0 else -1, dist) == (want_id, want_d)
+        for bound in (theta, theta / 3):
+            slot, dist = cbm.nearest_within(fast, q, bound)
+            if want_id >= 0 and want_d < bound:
+                assert (base.data.ids[slot], dist) == (want_id, want_d)
+            else:
+                assert (slot, dist) == (-1, math.inf)
+
+
+def test_the_cell_lists_give_way_to_the_tree_once_the_cases_change():
+    rng = np.random.default_rng(4)
+    base = CaseBase.from_arrays(rng.normal(size=(400, 12)) * 0.2, np.zeros((400, 4)))
+    base.reserve(10)
+    fast = base.fast_data(0.3)
+    assert cells.usable(fast, 0.09) and not cells.usable(fast, 0.1)  # θ = 0.3 and below
+    q = rng.normal(size=12) * 0.2
+    cbm.add_case(fast, q, np.zeros(4), 0.0, 0)  # a kernel adds a case: the lists no longer hold
+    assert not cells.usable(fast, 0.09)
+    assert cbm.nearest_within(fast, q, 0.3)[1] == 0.0
+    assert base.fast_data(0.3) is not fast and cells.usable(base.fast_data(0.3), 0.09)
+    assert base.copy()._cells is None
 
 
 @numba.njit

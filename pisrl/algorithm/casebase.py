@@ -85,6 +85,7 @@ import numba
 import numpy as np
 
 from pisrl import validation
+from pisrl.algorithm import casebase_cells as cells
 from pisrl.algorithm import casebase_index as index
 from pisrl.experiments import storage
 
@@ -129,7 +130,9 @@ class CaseBaseData(NamedTuple):
     ``scratch`` and ``stack_*`` arrays (:mod:`pisrl.algorithm.casebase_index` describes them).
     The least-recently-used queue ``lru_slot`` / ``lru_id`` (C,) (:func:`least_recently_used`).
     ``uses`` (C,) int64 is the D18 use counter, or an empty array when it is off (its length is
-    the switch, so the compiled functions need no extra argument).
+    the switch, so the compiled functions need no extra argument). The ``cell_*`` fields hold
+    the read-only θ-cell lists (:mod:`pisrl.algorithm.casebase_cells`) in the data that
+    :meth:`CaseBase.fast_data` hands out, and are empty in :attr:`CaseBase.data`.
     """
 
     states: np.ndarray
@@ -158,6 +161,15 @@ class CaseBaseData(NamedTuple):
     lru_slot: np.ndarray
     lru_id: np.ndarray
     uses: np.ndarray
+    cell_meta: np.ndarray
+    cell_par: np.ndarray
+    cell_range: np.ndarray
+    cell_table: np.ndarray
+    cell_class: np.ndarray
+    cell_slot: np.ndarray
+    cell_code: np.ndarray
+    cell_acc: np.ndarray
+    cell_query: np.ndarray
 
 
 def allocate(
@@ -188,6 +200,7 @@ def allocate(
         lru_slot=np.zeros(capacity, dtype=i64),
         lru_id=np.zeros(capacity, dtype=i64),
         uses=np.zeros(capacity if track_uses else 0, dtype=i64),
+        **cells.empty(min(index.HEAD, n_state)),
     )
 
 
@@ -237,6 +250,10 @@ def nearest(data, s):
     """
     if data.meta[M_LIVE] == 0:
         return -1, np.inf
+    if cells.usable(data, 0.0):  # the lists answer when a case lies within their θ
+        slot, sq = cells.search(data, s, data.cell_par[cells.P_BOUND])
+        if slot >= 0:
+            return slot, math.sqrt(sq)
     slot, sq = index.search(data, s, np.inf)
     return slot, math.sqrt(sq)
 
@@ -250,7 +267,12 @@ def nearest_within(data, s, theta):
     if data.meta[M_LIVE] == 0 or not theta > 0.0:
         return -1, np.inf
     # Search a little beyond θ² so that rounding cannot drop a case with √d < θ, then test √d < θ.
-    slot, sq = index.search(data, s, theta * theta * (1.0 + 1e-9))
+    bound = theta * theta * (1.0 + 1e-9)
+    slot = -2
+    if cells.usable(data, bound):
+        slot, sq = cells.search(data, s, bound)
+    if slot == -2:
+        slot, sq = index.search(data, s, bound)
     if slot < 0:
         return -1, np.inf
     dist = math.sqrt(sq)
@@ -485,6 +507,7 @@ class CaseBase:
             buffer_ratio=buffer_ratio,
             track_uses=bool(track_uses),
         )
+        self._cells: dict | None = None  # the θ-cell lists of fast_data, while they hold
 
     # ---- shape and contents -------------------------------------------------------------
     @property
@@ -620,6 +643,8 @@ class CaseBase:
 
         Slots, ids and the index are kept; when the arrays grow, :attr:`data` is new.
         """
+        if self._cells is not None and not self._cells_hold():
+            self._cells = None  # the cases changed: the lists are of no more use
         d = self._data
         free = self.capacity - len(self)
         if free >= n:
@@ -649,10 +674,35 @@ class CaseBase:
         """Rebuild the kd-tree over every case (answers never change; queries may get faster)."""
         rebuild_index(self._data)
 
+    def _cells_hold(self, theta: float = 0.0) -> bool:
+        c = self._cells
+        return (
+            c is not None
+            and c["cell_meta"][cells.C_GEOMETRY] == self._data.tree_meta[index.T_GEOMETRY]
+            and theta <= c["cell_par"][cells.P_THETA]
+        )
+
+    def fast_data(self, theta: float) -> CaseBaseData:
+        """:attr:`data` with the θ-cell lists for ``theta`` (:mod:`pisrl.algorithm.casebase_cells`),
+        for a kernel that flies the case base without adding or deleting cases: the greedy
+        policy's evaluations, Fig. 5, Fig. 8. Queries bounded by at most ``theta`` (and unbounded
+        ones with a case within ``theta``) read the lists instead of the tree; the answers are
+        the tree's. The lists are built on the first call and kept while the case base holds
+        the same cases (a larger θ builds them again); once a kernel adds or deletes a case, its
+        queries go back to the tree. The arrays of the cases are :attr:`data`'s own, so marks
+        (D2) and values written through it are the case base's."""
+        theta = validation.real(theta, "theta", 0.0, lo_open=True)
+        if not self._cells_hold(theta):
+            self._cells = None  # free the old lists before the new ones are built
+            alpha = cells.choose_alpha(self._data, theta)
+            self._cells = cells.build(self._data, theta, alpha)
+        return self._data._replace(**self._cells)
+
     def copy(self) -> CaseBase:
-        """An independent copy (same slots, ids and index)."""
+        """An independent copy (same slots, ids and index; not the θ-cell lists)."""
         out = CaseBase.__new__(CaseBase)
         out._data = CaseBaseData(*(x.copy() for x in self._data))
+        out._cells = None
         return out
 
     # ---- equality and persistence ------------------------------------------------------
@@ -861,6 +911,8 @@ class CaseBase:
 # --------------------------------------------------------------------------------------------
 _FLOAT_FIELDS = ("states", "actions", "values", "tree_points", "node_box", "node_split",
                  "scratch", "stack_bound")  # fmt: skip
+_DTYPES = {"cell_par": np.float64, "cell_class": np.int32, "cell_slot": np.int32,
+           "cell_code": np.uint8, "cell_acc": np.int32}  # fmt: skip
 _PER_SLOT = ("values", "last_used", "ids", "free", "slot_leaf", "slot_pos", "work", "lru_slot",
              "lru_id")  # fmt: skip
 
@@ -905,11 +957,17 @@ def check_data(data, name: str = "case_base", *, deep: bool = True) -> CaseBaseD
         "node_box": (nodes, 2 * head), "node_left": (nodes,),
         "node_dim": (nodes,), "node_split": (nodes,), "node_depth": (nodes,),
         "scratch": (room,), "stack_node": (index.STACK,), "stack_bound": (index.STACK,),
+        "cell_meta": (cells.N_CELL_META,), "cell_par": (cells.N_CELL_PAR,),
+        "cell_range": (3, head), "cell_table": (len(data.cell_table), 4),
+        "cell_class": (len(data.cell_class), cells.NCLASS + 1),
+        "cell_slot": (len(data.cell_slot),),
+        "cell_code": (len(data.cell_slot) * head + cells.CHUNK,),
+        "cell_acc": (len(data.cell_acc),), "cell_query": (head,),
         **{k: (cap,) for k in _PER_SLOT},
     }  # fmt: skip
     for field, shape in shapes.items():
         arr = getattr(data, field)
-        dtype = np.float64 if field in _FLOAT_FIELDS else np.int64
+        dtype = _DTYPES.get(field, np.float64 if field in _FLOAT_FIELDS else np.int64)
         if arr.shape != shape or arr.dtype != dtype:
             raise bad(f"{field} must be a {np.dtype(dtype)} array of shape {shape}, got "
                       f"{arr.dtype} {arr.shape}")  # fmt: skip
@@ -934,6 +992,22 @@ def check_data(data, name: str = "case_base", *, deep: bool = True) -> CaseBaseD
         raise bad("its live, free and used slot counts disagree")
     if tree[index.T_N] != meta[M_LIVE] or (meta[M_LIVE] > 0) != (tree[index.T_NODES] > 0):
         raise bad("its kd-tree does not hold its live cases")
+    cm = data.cell_meta
+    if cm[cells.C_ON]:
+        rows = len(data.cell_table)
+        if not (
+            cm[cells.C_HEAD] == head
+            and 1 <= cm[cells.C_K]
+            and 1 <= cm[cells.C_R]
+            and cm[cells.C_K] + 2 * cm[cells.C_R] <= 256
+            and 0 < cm[cells.C_BITS] < 63
+            and rows == 1 << cm[cells.C_BITS]
+            and cm[cells.C_ENTRIES] == len(data.cell_slot)
+            and cm[cells.C_CELLS] == len(data.cell_class)
+            and 0 <= cm[cells.C_MAXLEN] <= len(data.cell_acc) - cells.CHUNK
+            and np.isfinite(data.cell_par).all()
+        ):
+            raise bad("its θ-cell lists do not fit their arrays")
     if not deep:
         return data
     high, n_nodes, n_leaves = meta[M_HIGH], tree[index.T_NODES], tree[index.T_LEAVES]
@@ -954,6 +1028,20 @@ def check_data(data, name: str = "case_base", *, deep: bool = True) -> CaseBaseD
         raise bad("its free list or index names slots that do not exist")
     if np.count_nonzero(data.ids[:high] >= 0) != meta[M_LIVE] or np.any(data.ids[high:] >= 0):
         raise bad("its ids disagree with its count of live cases")
+    if cm[cells.C_ON]:
+        table = data.cell_table[data.cell_table[:, 0] >= 0]
+        start, count, cell = table[:, 1], table[:, 2], table[:, 3]
+        classes = data.cell_class
+        if not (
+            np.all((start >= 0) & (count >= 0) & (count <= cm[cells.C_MAXLEN]))
+            and np.all(start + count <= len(data.cell_slot))
+            and np.all((cell >= 0) & (cell < len(classes)))
+            and np.all(np.diff(classes, axis=1) >= 0)
+            and np.all(classes[:, 0] == 0)
+            and np.all(classes[cell, -1] == count)
+            and slots_ok(data.cell_slot)
+        ):
+            raise bad("its θ-cell lists name entries or slots that do not exist")
     if n_nodes:
         left, depth = data.node_left[:n_nodes], data.node_depth[:n_nodes]
         inner = np.flatnonzero(left >= 0)

@@ -113,6 +113,12 @@ def _policy_data(case_base: CaseBase | None, pid: int):
     return check_helicopter_case_base(case_base).data
 
 
+def _fast(case_base: CaseBase | None, data, pid: int, theta: float):
+    """The case base's data with its θ-cell lists (:meth:`CaseBase.fast_data`) for a policy that
+    reads it: the episodes of an evaluation do not change the case base."""
+    return data if case_base is None or pid == POLICY_TEACHER else case_base.fast_data(theta)
+
+
 def _check_flight(theta, steps, full_altitude) -> tuple[float, int, bool]:
     return (
         validation.real(theta, "theta", 0.0, lo_open=True),
@@ -174,6 +180,7 @@ def evaluate(
     data = _policy_data(case_base, pid)
     theta, steps, full_altitude = _check_flight(theta, steps, full_altitude)
     xi, noisy = _check_normals(normals, steps, episodes)
+    data = _fast(case_base, data, pid, theta)
     return _fly_all(data, theta, pid, as_wind(wind), xi, noisy, steps, full_altitude)
 
 
@@ -240,6 +247,7 @@ def case_rewards(
     if normals is None:
         raise TypeError("normals must be an array of shape (episodes, steps, 6), got None")
     xi, noisy = _check_normals(normals, steps, None)
+    data = _fast(case_base, data, POLICY_CASE_BASE, theta)
     cap = data.ids.shape[0]
     sums = np.zeros(cap)
     counts = np.zeros(cap)
