@@ -682,7 +682,7 @@ class CaseBase:
             and theta <= c["cell_par"][cells.P_THETA]
         )
 
-    def fast_data(self, theta: float) -> CaseBaseData:
+    def fast_data(self, theta: float, *, build: bool = True) -> CaseBaseData:
         """:attr:`data` with the θ-cell lists for ``theta`` (:mod:`pisrl.algorithm.casebase_cells`),
         for a kernel that flies the case base without adding or deleting cases: the greedy
         policy's evaluations, Fig. 5, Fig. 8. Queries bounded by at most ``theta`` (and unbounded
@@ -690,9 +690,12 @@ class CaseBase:
         the tree's. The lists are built on the first call and kept while the case base holds
         the same cases (a larger θ builds them again); once a kernel adds or deletes a case, its
         queries go back to the tree. The arrays of the cases are :attr:`data`'s own, so marks
-        (D2) and values written through it are the case base's."""
+        (D2) and values written through it are the case base's. ``build=False``: only lists
+        already built; :attr:`data` itself when there are none."""
         theta = validation.real(theta, "theta", 0.0, lo_open=True)
         if not self._cells_hold(theta):
+            if not build:
+                return self._data
             self._cells = None  # free the old lists before the new ones are built
             alpha = cells.choose_alpha(self._data, theta)
             self._cells = cells.build(self._data, theta, alpha)

@@ -75,6 +75,10 @@ NCLASS = 8
 #: arrays have that much room at their end).
 CHUNK = 32
 
+#: A flight of at least this many steps per case builds the lists (a build costs about as many
+#: steps' worth of the time the lists save).
+BUILD_STEPS_PER_CASE = 8
+
 _MARGIN = 1e-9
 _HASH = np.uint64(0x9E3779B97F4A7C15)
 _BIN_LIMIT = 2.0**50  # |x / w| beyond this: no lists (the tree answers)

@@ -40,6 +40,7 @@ import numba
 import numpy as np
 
 from pisrl import validation
+from pisrl.algorithm import casebase_cells as cells
 from pisrl.algorithm.casebase import CaseBase, check_helicopter_case_base, mark_used, settle_index
 from pisrl.algorithm.safety import NO_NOISE, safety_step
 from pisrl.sim import helicopter
@@ -162,7 +163,10 @@ def monte_carlo_values(
     full_altitude = validation.boolean(full_altitude, "full_altitude")
     coeffs = helicopter.as_wind(wind)
     table = helicopter.cached_wind_table(coeffs)
-    data = case_base.data
+    # The episodes mark cases used and the values are set after them: the cases stay the same,
+    # so the θ-cell lists answer the queries when the episodes pay for building them.
+    build = episodes * EPISODE_STEPS >= cells.BUILD_STEPS_PER_CASE * len(case_base)
+    data = case_base.fast_data(theta, build=build)
     cap = data.ids.shape[0]
     first_step = np.full(cap, -1, dtype=np.int64)
     visited = np.zeros(EPISODE_STEPS, dtype=np.int64)

@@ -5,6 +5,11 @@ Every evaluation flies one episode per row of a gust array (E, steps, 6) with th
 same array are paired (common random numbers). :func:`episode_normals` makes such arrays from a
 seed, one ``SeedSequence`` child per episode, so an episode's gusts do not depend on how many
 episodes are run.
+
+The episodes do not change the case base, so its queries read the θ-cell lists
+(:meth:`~pisrl.algorithm.casebase.CaseBase.fast_data`, the same answers as the kd-tree) when
+they are built already or when the flight is long enough to pay for them
+(:data:`~pisrl.algorithm.casebase_cells.BUILD_STEPS_PER_CASE` steps per case).
 """
 
 from __future__ import annotations
@@ -14,6 +19,7 @@ from typing import NamedTuple
 import numpy as np
 
 from pisrl import validation
+from pisrl.algorithm import casebase_cells as cells
 from pisrl.algorithm.casebase import CaseBase, check_helicopter_case_base
 from pisrl.algorithm.fig3_imitation import (
     POLICIES,
@@ -113,10 +119,14 @@ def _policy_data(case_base: CaseBase | None, pid: int):
     return check_helicopter_case_base(case_base).data
 
 
-def _fast(case_base: CaseBase | None, data, pid: int, theta: float):
+def _fast(case_base: CaseBase | None, data, pid: int, theta: float, steps: int):
     """The case base's data with its θ-cell lists (:meth:`CaseBase.fast_data`) for a policy that
-    reads it: the episodes of an evaluation do not change the case base."""
-    return data if case_base is None or pid == POLICY_TEACHER else case_base.fast_data(theta)
+    reads it (the episodes of an evaluation do not change the case base): lists already built,
+    or built for a flight of ``steps`` that pays for them."""
+    if case_base is None or pid == POLICY_TEACHER:
+        return data
+    build = steps >= cells.BUILD_STEPS_PER_CASE * len(case_base)
+    return case_base.fast_data(theta, build=build)
 
 
 def _check_flight(theta, steps, full_altitude) -> tuple[float, int, bool]:
@@ -180,7 +190,7 @@ def evaluate(
     data = _policy_data(case_base, pid)
     theta, steps, full_altitude = _check_flight(theta, steps, full_altitude)
     xi, noisy = _check_normals(normals, steps, episodes)
-    data = _fast(case_base, data, pid, theta)
+    data = _fast(case_base, data, pid, theta, xi.shape[0] * steps)
     return _fly_all(data, theta, pid, as_wind(wind), xi, noisy, steps, full_altitude)
 
 
@@ -247,7 +257,7 @@ def case_rewards(
     if normals is None:
         raise TypeError("normals must be an array of shape (episodes, steps, 6), got None")
     xi, noisy = _check_normals(normals, steps, None)
-    data = _fast(case_base, data, POLICY_CASE_BASE, theta)
+    data = _fast(case_base, data, POLICY_CASE_BASE, theta, xi.shape[0] * steps)
     cap = data.ids.shape[0]
     sums = np.zeros(cap)
     counts = np.zeros(cap)

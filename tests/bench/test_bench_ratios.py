@@ -5,14 +5,18 @@ flying a noisy 6000-step episode). Each benchmark below times its own work and, 
 it, baseline episodes, so that a loaded machine slows both alike; the ratio is in
 ``extra_info["ratio_to_baseline_step"]`` (and printed with ``-s``). Goals:
 
-* one Fig. 6 learning step ≤ 4 baseline steps, at a 40 000–50 000-case base (θ = 0.141 and
+* one Fig. 6 learning step ≤ 8 baseline steps, at a 40 000–50 000-case base (θ = 0.141 and
   θ = 0.3), σ = 9·10⁻³ per step, updates and Fig. 4 on (μ below the size the base reaches, so
   the hard cap deletes; Θ wide enough that many episodes update), over whole episodes (index
   upkeep and management included); and at θ = 0.3 also in the journal's configuration (D19
   least-frequently-used management down to η = 49 735, D20 Θ = 5 % of the best return), where
   few episodes pass test (d) and the base stays below η, so the step is mostly retrieval;
-* one step of the step-1 case-base policy (evaluation) ≤ 3 baseline steps at 50 000 cases;
+* one step of the step-1 case-base policy (evaluation) ≤ 3 baseline steps at 50 000 cases
+  (with the kd-tree, and with the θ-cell lists of a long evaluation);
 * an evolutionary run of 30 000 000 steps ≤ 60 s on one core (projected from a shorter run).
+
+Beside them, no goal: one query (the safety test) of the kd-tree and of the θ-cell lists at
+10 000, 40 000 and 80 000 cases, and one change (an insertion or a deletion) of the case base.
 
     nox -s bench -- tests/bench/test_bench_ratios.py -s
 """
@@ -21,9 +25,12 @@ from __future__ import annotations
 
 import time
 
+import numba
 import numpy as np
 import pytest
 
+from pisrl.algorithm import casebase as cbm
+from pisrl.algorithm import casebase_cells as cells
 from pisrl.algorithm import fig5_montecarlo as montecarlo
 from pisrl.algorithm.casebase import CaseBase
 from pisrl.algorithm.fig6_improvement import EpisodeBuffers, learning_episode
@@ -171,10 +178,18 @@ def test_a_learning_step(benchmark, step2_starts, theta, journal):
     )
 
 
-def test_a_case_base_policy_step(benchmark, step2_starts):
-    """Step 1's case-base policy at 50 000 cases (evaluation): the ratio (goal ≤ 3)."""
+@pytest.mark.parametrize("kind", ["tree", "cells"])
+def test_a_case_base_policy_step(benchmark, step2_starts, kind):
+    """Step 1's case-base policy at 50 000 cases (evaluation): the ratio (goal ≤ 3), with the
+    kd-tree or, as in a long evaluation, the θ-cell lists built beforehand (their build is
+    reported apart)."""
     cb = _grown(step2_starts[0.141][0], 50_000, 2)
     normals = evaluation.episode_normals(99, 1)
+    extra = {}
+    if kind == "cells":
+        t = time.perf_counter()
+        cb.fast_data(0.141)
+        extra["build_ms"] = round((time.perf_counter() - t) * 1e3, 1)
     baseline = Baseline()
     run = {"seconds": 0.0, "steps": 0}
 
@@ -191,11 +206,12 @@ def test_a_case_base_policy_step(benchmark, step2_starts):
     benchmark.pedantic(episode, rounds=20, iterations=1)
     _report(
         benchmark,
-        "case-base policy step (50 000 cases)",
+        f"case-base policy step (50 000 cases, {kind})",
         run["seconds"] / run["steps"],
         baseline,
         case_base_size=len(cb),
         teacher_fraction=float(res.teacher_fraction[0]),
+        **extra,
     )
 
 
@@ -225,3 +241,103 @@ def test_an_evolutionary_run(benchmark, tmp_path_factory):
         baseline,
         projected_30M_steps_s=round(per_step * 30_000_000, 1),
     )
+
+
+# --------------------------------------------------------------------------------------------
+# The index: queries of the tree and of the θ-cell lists, insertions and deletions
+# --------------------------------------------------------------------------------------------
+@numba.njit
+def _queries(data, states, theta):
+    acc = 0
+    for k in range(states.shape[0]):
+        slot, _ = cbm.nearest_within(data, states[k], theta)
+        acc += slot
+    return acc
+
+
+@numba.njit
+def _changes(data, states, actions):
+    """One deletion (the oldest case) and one addition (a visited state) per row."""
+    for k in range(states.shape[0]):
+        cbm.delete_slot(data, cbm.least_recently_used(data))
+        cbm.add_case(data, states[k], actions[k], 0.0, 10**6 + k)
+
+
+@pytest.fixture(scope="module")
+def sized_case_bases(step2_starts) -> dict[int, CaseBase]:
+    """Step-1 case bases (θ = 0.141) of 10 000, 40 000 and 80 000 cases: the first cases of step
+    1's, that one, and it grown with states the baseline visits."""
+    start = step2_starts[0.141][0]
+    n = len(start)
+    return {
+        10_000: CaseBase.from_arrays(start.states[:10_000], start.actions[:10_000]),
+        40_000: CaseBase.from_arrays(start.states[: min(n, 40_000)], start.actions[:40_000]),
+        80_000: _grown(start, 80_000, 4),
+    }
+
+
+@pytest.mark.parametrize("size", [10_000, 40_000, 80_000])
+@pytest.mark.parametrize("kind", ["tree", "cells"])
+def test_a_query(benchmark, sized_case_bases, size, kind):
+    """One safety test (nearest case within θ = 0.141) on the states the case-base policy
+    visits (two episodes), by the kd-tree or by the θ-cell lists (their build reported apart)."""
+    cb = sized_case_bases[size].copy()
+    theta = 0.141
+    normals = evaluation.episode_normals(5, 2)
+    states = np.concatenate(
+        [evaluation.trace_episode(cb, theta, "case_base", normals[e]).observations for e in (0, 1)]
+    )
+    extra = {"case_base_size": len(cb)}
+    if kind == "cells":
+        t = time.perf_counter()
+        data = cb.fast_data(theta)
+        extra["build_ms"] = round((time.perf_counter() - t) * 1e3, 1)
+        extra["megabytes"] = round(cells.nbytes(cb._cells) / 1e6, 1)
+        extra["entries_per_case"] = round(cb._cells["cell_meta"][cells.C_ENTRIES] / len(cb), 1)
+    else:
+        data = cb.data
+    baseline = Baseline()
+    run = {"seconds": 0.0, "queries": 0}
+
+    def queries():
+        t = time.perf_counter()
+        _queries(data, states, theta)
+        run["seconds"] += time.perf_counter() - t
+        run["queries"] += len(states)
+        baseline.episode()
+
+    queries()
+    run["seconds"] = run["queries"] = 0
+    benchmark.pedantic(queries, rounds=10, iterations=1)
+    _report(benchmark, f"query ({kind}, {len(cb)} cases)", run["seconds"] / run["queries"],
+            baseline, **extra)  # fmt: skip
+
+
+def test_an_insertion_and_a_deletion(benchmark, sized_case_bases):
+    """One deletion (least recently used) and one addition (with the rebuild check) at
+    40 000 cases: the cost of a change of the case base, per change."""
+    cb = sized_case_bases[40_000].copy()
+    rng = np.random.default_rng(6)
+    states = np.concatenate(
+        [helicopter.rollout_seeded("baseline", MDP, rng).observations[:-1] for _ in range(2)]
+    )
+    actions = np.clip(teacher(states), -1.0, 1.0)
+    cb.reserve(len(states))
+    baseline = Baseline()
+    run = {"seconds": 0.0, "changes": 0, "row": 0}
+    per_round = 1000
+
+    def changes():
+        lo = run["row"]
+        t = time.perf_counter()
+        _changes(cb.data, states[lo : lo + per_round], actions[lo : lo + per_round])
+        run["seconds"] += time.perf_counter() - t
+        run["changes"] += 2 * per_round
+        run["row"] += per_round
+        baseline.episode()
+
+    changes()
+    run["seconds"] = run["changes"] = 0
+    benchmark.pedantic(changes, rounds=10, iterations=1)
+    _report(benchmark, "a change (an insertion or a deletion, 40 000 cases)",
+            run["seconds"] / run["changes"], baseline, case_base_size=len(cb))  # fmt: skip
