@@ -70,7 +70,19 @@ so still a lower bound; a case's distance is completed over the other six only w
 is not above the best. The search is therefore exactly the brute force of Eq. 1
 (``tests/test_casebase.py`` proves it with hypothesis). The index is never saved.
 
-Measured costs: ``tests/bench/test_bench_casebase.py``.
+For the phases that fly a case base without adding or deleting cases (the evaluations of the
+greedy case-base policy, Fig. 5, Fig. 8) :meth:`CaseBase.fast_data` attaches the read-only
+θ-cell lists of :mod:`pisrl.algorithm.casebase_cells` (the same answers, ties by id included);
+the kd-tree answers everywhere else and as soon as a case is added or deleted.
+
+Measured (``tests/bench/test_bench_ratios.py``, two runs on a 2-core AMD EPYC (Zen 4) VM shared
+with other work, as µs and as multiples of a simulator step of the same run; step-1 case bases
+at θ = 0.141, queries the states the case-base policy visits): one safety-test query by the tree
+≈ 2.9–4.3 / 4.2–6.6 / 5.5–6.2 µs (3.3–4.6 / 5.7–6.4 / 6.7–7.5 steps) at 10 000 / 40 000 /
+80 000 cases, by the θ-cell lists ≈ 1.6–2.0 / 2.2–2.9 / 2.8–3.0 µs (3.0 / 2.7–4.0 / 4.3–4.8
+steps), whose build takes ≈ 0.2 / 0.8–1.2 / 1.8–2.2 s and 25 / 78 / 130 MB (≈ 131 entries per
+case); an insertion or a deletion ≈ 2–3 µs (3.4–3.8 steps). The tree's rebuild costs ≈ 23–28 ms
+at 40 000 cases, about once per 20 000 changes.
 """
 
 from __future__ import annotations
@@ -915,7 +927,7 @@ class CaseBase:
 _FLOAT_FIELDS = ("states", "actions", "values", "tree_points", "node_box", "node_split",
                  "scratch", "stack_bound")  # fmt: skip
 _DTYPES = {"cell_par": np.float64, "cell_class": np.int32, "cell_slot": np.int32,
-           "cell_code": np.uint8, "cell_acc": np.int32}  # fmt: skip
+           "cell_code": np.uint8, "cell_acc": np.uint16}  # fmt: skip
 _PER_SLOT = ("values", "last_used", "ids", "free", "slot_leaf", "slot_pos", "work", "lru_slot",
              "lru_id")  # fmt: skip
 

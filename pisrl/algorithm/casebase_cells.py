@@ -30,9 +30,10 @@ comparison) and computes the exact Eq. 1 distance, in dimension order as the bru
 only for the entries whose M can still beat the best: the answer — slot, distance, ties by id —
 is the brute force's over every case within the bound, which are all in the list.
 
-Memory is about ``entries per case × 10`` bytes per case; the cell side (a multiple of w near
+Memory is about ``entries per case × 11`` bytes per case; the cell side (a multiple of w near
 α·θ) is the knob: :func:`choose_alpha` takes the smallest α of :data:`ALPHAS` whose estimated
-entries per case stay within ``max_entries``.
+entries stay within :data:`MAX_ENTRIES` per case and :data:`MAX_BYTES` in all (at θ = 0.141:
+α = 1.25, ≈ 131 entries per case, 130 MB at 80 000 cases).
 """
 
 from __future__ import annotations
@@ -66,8 +67,11 @@ N_CELL_PAR = 4
 
 #: Cell sides tried, in units of θ (smaller: shorter lists, more entries per case).
 ALPHAS = (1.0, 1.25, 1.5, 2.0, 3.0)
-#: Default bound on the entries per case (≈ 10 bytes each).
+#: Default bound on the entries per case, and on the bytes of all entries (a slot, h codes
+#: and the cell's share of the table: ≈ 11 bytes each).
 MAX_ENTRIES = 140
+MAX_BYTES = 120_000_000
+_ENTRY_BYTES = 11
 #: Distance classes of a cell's entries (by their lower bound to the cell): a query stops at
 #: the first class whose entries are all farther than its best.
 NCLASS = 8
@@ -95,7 +99,7 @@ def empty(h: int) -> dict:
         "cell_class": np.zeros((0, NCLASS + 1), dtype=np.int32),
         "cell_slot": np.zeros(0, dtype=np.int32),
         "cell_code": np.zeros(CHUNK, dtype=np.uint8),
-        "cell_acc": np.zeros(CHUNK, dtype=np.int32),
+        "cell_acc": np.zeros(CHUNK, dtype=np.uint16),
         "cell_query": np.zeros(h, dtype=np.int64),
     }
 
@@ -382,11 +386,13 @@ def _estimate(states, ids, high, theta, alpha, h, every):
 
 def choose_alpha(data, theta: float, max_entries: float = MAX_ENTRIES) -> float:
     """The smallest α of :data:`ALPHAS` whose lists are estimated (from up to 2000 cases) to
-    hold at most ``max_entries`` entries per case (the largest α otherwise)."""
+    hold at most ``max_entries`` entries per case and :data:`MAX_BYTES` in all (the largest α
+    otherwise)."""
     live = int(data.meta[0])
     every = max(1, live // 2000)
     h = min(index.HEAD, data.states.shape[1])
     high = int(data.meta[2])
+    max_entries = min(max_entries, MAX_BYTES / (_ENTRY_BYTES * max(live, 1)))
     for alpha in ALPHAS:
         if _estimate(data.states, data.ids, high, float(theta), alpha, h, every) <= max_entries:
             return alpha
@@ -409,7 +415,7 @@ def build(data, theta: float, alpha: float) -> dict:
         "cell_class": classes,
         "cell_slot": slots,
         "cell_code": codes,
-        "cell_acc": np.zeros(int(meta[C_MAXLEN]) + CHUNK, dtype=np.int32),
+        "cell_acc": np.zeros(int(meta[C_MAXLEN]) + CHUNK, dtype=np.uint16),
         "cell_query": np.zeros(h, dtype=np.int64),
     }
 
@@ -435,10 +441,22 @@ def usable(data, bound):
 
 
 @numba.njit(cache=True, inline="always")
+def _term(code, q):
+    """max(|code − q| − 1, 0)², at most 100² (one byte and sixteen bits, so that a vector holds
+    many entries): never above the true term, so a sum of them is still a lower bound, and
+    exact for every entry that a bound of at most 100² keeps."""
+    d = np.uint8(max(code, q) - min(code, q))
+    d = np.uint8(d - np.uint8(1)) if d > 0 else np.uint8(0)
+    d = min(d, np.uint8(100))
+    return np.uint16(np.uint16(d) * np.uint16(d))
+
+
+@numba.njit(cache=True, inline="always")
 def _lower_bounds(codes, base, m, lo, hi, q, h, acc):
     """``acc[j]`` ← M of the cell's entry lo + j for j < hi − lo (the cell's block starts at
-    ``base`` and holds ``m`` entries per dimension; ``q`` the query's codes). The pass runs over
-    whole vectors of :data:`CHUNK` entries; what it computes past hi − lo is not read."""
+    ``base`` and holds ``m`` entries per dimension; ``q`` the query's codes), each term at most
+    100² (:func:`_term`). The pass runs over whole vectors of :data:`CHUNK` entries; what it
+    computes past hi − lo is not read."""
     n = (hi - lo + CHUNK - 1) // CHUNK * CHUNK
     if h == 6:  # the helicopter's head, one pass
         r0 = codes[base + lo : base + lo + n]
@@ -447,27 +465,22 @@ def _lower_bounds(codes, base, m, lo, hi, q, h, acc):
         r3 = codes[base + 3 * m + lo : base + 3 * m + lo + n]
         r4 = codes[base + 4 * m + lo : base + 4 * m + lo + n]
         r5 = codes[base + 5 * m + lo : base + 5 * m + lo + n]
-        q0, q1, q2 = np.int32(q[0]), np.int32(q[1]), np.int32(q[2])
-        q3, q4, q5 = np.int32(q[3]), np.int32(q[4]), np.int32(q[5])
-        one = np.int32(1)
-        zero = np.int32(0)
+        q0, q1, q2 = np.uint8(q[0]), np.uint8(q[1]), np.uint8(q[2])
+        q3, q4, q5 = np.uint8(q[3]), np.uint8(q[4]), np.uint8(q[5])
         for j in range(n):
-            d0 = max(abs(np.int32(r0[j]) - q0) - one, zero)
-            d1 = max(abs(np.int32(r1[j]) - q1) - one, zero)
-            d2 = max(abs(np.int32(r2[j]) - q2) - one, zero)
-            d3 = max(abs(np.int32(r3[j]) - q3) - one, zero)
-            d4 = max(abs(np.int32(r4[j]) - q4) - one, zero)
-            d5 = max(abs(np.int32(r5[j]) - q5) - one, zero)
-            acc[j] = d0 * d0 + d1 * d1 + d2 * d2 + d3 * d3 + d4 * d4 + d5 * d5
+            a = np.uint16(_term(r0[j], q0) + _term(r1[j], q1))
+            a = np.uint16(a + _term(r2[j], q2))
+            a = np.uint16(a + _term(r3[j], q3))
+            a = np.uint16(a + _term(r4[j], q4))
+            acc[j] = np.uint16(a + _term(r5[j], q5))
     else:
         for j in range(n):
             acc[j] = 0
         for i in range(h):
             row = codes[base + i * m + lo : base + i * m + lo + n]
-            qi = np.int32(q[i])
+            qi = np.uint8(q[i])
             for j in range(n):
-                d = max(abs(np.int32(row[j]) - qi) - np.int32(1), np.int32(0))
-                acc[j] += d * d
+                acc[j] = np.uint16(acc[j] + _term(row[j], qi))
 
 
 @numba.njit(cache=True)
@@ -485,13 +498,18 @@ def search(data, s, bound):
     span = data.cell_range[1]
     stride = data.cell_range[2]
     q = data.cell_query
+    inv_k = 1.0 / k
     key = 0
     for i in range(h):
         x = s[i] * inv
         if not abs(x) < _BIN_LIMIT:
             return -2, bound  # not for the lists: the tree answers
         gq = np.int64(math.floor(x))
-        c = gq // k
+        c = np.int64(math.floor(gq * inv_k))  # gq // k, then made exact
+        if c * k > gq:
+            c -= 1
+        elif (c + 1) * k <= gq:
+            c += 1
         r = c - cmin[i]
         if r < 0 or r >= span[i]:
             return -1, bound  # no case within the bound
@@ -545,11 +563,10 @@ def search(data, s, bound):
             for i in range(h, n):
                 d = states[slot, i] - s[i]
                 a += d * d
-            cid = ids[slot]
-            if a < best or (a == best and cid < best_id):
+            if a < best or (a == best and ids[slot] < best_id):
                 best = a
                 best_slot = slot
-                best_id = cid
+                best_id = ids[slot]
                 limit = np.int64(math.floor(best * (1.0 + _MARGIN) * w2))
     if best_slot >= 0:
         tree[index.T_HINT_SLOT] = best_slot
