@@ -112,6 +112,7 @@ from pisrl.sim.helicopter import (
     OBS_SIZE,
     STATE_SIZE,
     control_step,
+    control_step_table,
     observe,
     start_episode,
     step_reward,
@@ -153,6 +154,7 @@ def improvement_episode(
     delta_mask=True,
     value_always=False,
     best_decay=0.0,
+    table=None,
 ):
     """One episode of Fig. 6 on the case base ``data`` (changed in place by (d)).
 
@@ -169,6 +171,8 @@ def improvement_episode(
     ``ep_slot`` / ``ep_id`` the stored case's identity (−1: a new case). ``eta`` ≥ 0: D19's
     removal down to η replaces Fig. 4 (the case base must count uses, D18). ``delta_mask``
     (D31), ``value_always`` (D34) and ``best_decay`` (D33): the readings of the module docstring.
+    ``table``: the wind's :func:`~pisrl.sim.helicopter.cached_wind_table` (the same numbers
+    without the sines), or None.
 
     Returns ``(steps, crashed, total_reward, max_total_reward, teacher_steps, updated,
     replaced, added, deleted)``.
@@ -215,7 +219,10 @@ def improvement_episode(
         # execute a_k; the simulator clips it, the executed action is recorded
         for i in range(ACTION_SIZE):
             ep_action[k, i] = min(max(action[i], -MAX_ACTION), MAX_ACTION)
-        crashed = control_step(state, k, action, gusts[k], wind, full_altitude)
+        if table is None:
+            crashed = control_step(state, k, action, gusts[k], wind, full_altitude)
+        else:
+            crashed = control_step_table(state, k, action, gusts[k], table, full_altitude)
         r = step_reward(state, k + 1, crashed)
         ep_reward[k] = r
         total += r  # totalRwEpisode += r(s_k, a_k)
@@ -404,6 +411,7 @@ def learning_episode(
         config.delta_mask,
         config.value_update == "always",
         config.best_decay,
+        helicopter.cached_wind_table(wind),
     )
     return EpisodeOutcome(out)
 

@@ -5,6 +5,11 @@ Every evaluation flies one episode per row of a gust array (E, steps, 6) with th
 same array are paired (common random numbers). :func:`episode_normals` makes such arrays from a
 seed, one ``SeedSequence`` child per episode, so an episode's gusts do not depend on how many
 episodes are run.
+
+The episodes do not change the case base, so its queries read the θ-cell lists
+(:meth:`~pisrl.algorithm.casebase.CaseBase.fast_data`, the same answers as the kd-tree) when
+they are built already or when the flight is long enough to pay for them
+(:data:`~pisrl.algorithm.casebase_cells.BUILD_STEPS_PER_CASE` steps per case).
 """
 
 from __future__ import annotations
@@ -14,6 +19,7 @@ from typing import NamedTuple
 import numpy as np
 
 from pisrl import portable, validation
+from pisrl.algorithm import casebase_cells as cells
 from pisrl.algorithm.casebase import CaseBase, check_helicopter_case_base
 from pisrl.algorithm.fig3_imitation import (
     POLICIES,
@@ -21,7 +27,14 @@ from pisrl.algorithm.fig3_imitation import (
     POLICY_TEACHER,
     policy_episode,
 )
-from pisrl.sim.helicopter import ACTION_SIZE, EPISODE_STEPS, MAX_NORMAL, OBS_SIZE, as_wind
+from pisrl.sim.helicopter import (
+    ACTION_SIZE,
+    EPISODE_STEPS,
+    MAX_NORMAL,
+    OBS_SIZE,
+    as_wind,
+    cached_wind_table,
+)
 
 
 def seed_sequence(seed) -> np.random.SeedSequence:
@@ -106,6 +119,16 @@ def _policy_data(case_base: CaseBase | None, pid: int):
     return check_helicopter_case_base(case_base).data
 
 
+def _fast(case_base: CaseBase | None, data, pid: int, theta: float, steps: int):
+    """The case base's data with its θ-cell lists (:meth:`CaseBase.fast_data`) for a policy that
+    reads it (the episodes of an evaluation do not change the case base): lists already built,
+    or built for a flight of ``steps`` that pays for them."""
+    if case_base is None or pid == POLICY_TEACHER:
+        return data
+    build = steps >= cells.BUILD_STEPS_PER_CASE * len(case_base)
+    return case_base.fast_data(theta, build=build)
+
+
 def _check_flight(theta, steps, full_altitude) -> tuple[float, int, bool]:
     return (
         validation.real(theta, "theta", 0.0, lo_open=True),
@@ -144,6 +167,7 @@ def _fly(data, theta, pid, coeffs, xi, noisy, steps, full_altitude, sums, counts
         obs,
         actions,
         case,
+        cached_wind_table(coeffs, steps),
     )
     return float(total), bool(crashed), int(n), int(teacher_steps)
 
@@ -166,6 +190,7 @@ def evaluate(
     data = _policy_data(case_base, pid)
     theta, steps, full_altitude = _check_flight(theta, steps, full_altitude)
     xi, noisy = _check_normals(normals, steps, episodes)
+    data = _fast(case_base, data, pid, theta, xi.shape[0] * steps)
     return _fly_all(data, theta, pid, as_wind(wind), xi, noisy, steps, full_altitude)
 
 
@@ -232,6 +257,7 @@ def case_rewards(
     if normals is None:
         raise TypeError("normals must be an array of shape (episodes, steps, 6), got None")
     xi, noisy = _check_normals(normals, steps, None)
+    data = _fast(case_base, data, POLICY_CASE_BASE, theta, xi.shape[0] * steps)
     cap = data.ids.shape[0]
     sums = np.zeros(cap)
     counts = np.zeros(cap)
