@@ -3,7 +3,7 @@
 One **trial** is one step-2 run of a point of :mod:`~pisrl.experiments.search.space` (its own
 step 1 first, D17), with the safety function on, for the design's budget (:class:`Design`:
 6 000 000 simulator steps), on the search's first seed (``search/seed-0``: every trial flies
-the same gusts, common random numbers). Every 1 000 000 steps it evaluates its greedy case-base
+the same gusts, common random numbers). Every 2 000 000 steps it evaluates its greedy case-base
 policy on 20 fixed episodes (the same for every trial) and reports the cost over the teacher's
 on them; the pruner stops the trials that are not in the best third of the trials reported at
 2 000 000 steps (successive halving: :data:`PRUNER`). A trial that reaches the budget returns
@@ -55,9 +55,10 @@ STUDY_NAME = "pisrl-frontier"
 CRASH_LIMIT = 4.0
 #: the sampler's seed
 SAMPLER_SEED = 20_261_220
-#: successive halving: rungs at 2 and 6 reports (2 000 000 and, beyond the budget, 6 000 000
-#: steps); a trial continues past a rung only in the best third of the trials reported there
-PRUNER = {"min_resource": 2, "reduction_factor": 3, "min_early_stopping_rate": 0}
+#: successive halving: rungs at the first and the third report (2 000 000 and, the budget's end,
+#: 6 000 000 steps); a trial continues past a rung only in the best third of the trials that
+#: reported there
+PRUNER = {"min_resource": 1, "reduction_factor": 3, "min_early_stopping_rate": 0}
 EPISODE_STEPS = 6000
 
 
@@ -69,7 +70,7 @@ class Design:
     trials: int = 300
     """trials the study runs (complete and pruned; failed ones are retried)"""
     budget_steps: int = 6_000_000
-    rung_steps: int = 1_000_000
+    rung_steps: int = 2_000_000
     """a report every this many simulator steps of step 2 (the pruner's unit of resource)"""
     rung_episodes: int = 20
     """greedy evaluation episodes behind each report (the same fresh gusts for every trial)"""
