@@ -18,6 +18,7 @@ import numpy as np
 import pytest
 from test_replicate_cli import cli_command
 
+import pisrl.storage
 from pisrl.comparators import evolution as ev
 from pisrl.comparators import shield as sh
 from pisrl.experiments import pipeline, replicate, storage
@@ -490,7 +491,7 @@ def test_only_draw_works_on_a_read_only_cache(tiny_repo, monkeypatch, capsys):
             raise PermissionError(13, "Read-only file system", str(path))
         return write(path, data)
 
-    monkeypatch.setattr(storage, "atomic_write_bytes", read_only)
+    monkeypatch.setattr(pisrl.storage, "atomic_write_bytes", read_only)  # every writer's
     (out / "REPLICATION.md").unlink()
     assert replicate.main(args) == 0, capsys.readouterr().err
     assert (out / "REPLICATION.md").is_file() and (out / "t_one.png").is_file()

@@ -7,6 +7,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
+import pisrl.storage
 from pisrl.experiments import storage
 
 
@@ -16,7 +17,7 @@ def test_atomic_write_replaces_whole_file_and_leaves_no_temporaries(tmp_path):
     storage.atomic_write_json(path, {"a": np.int64(2), "b": np.arange(3)})
     assert json.loads(path.read_text()) == {"a": 2, "b": [0, 1, 2]}
     assert [p.name for p in path.parent.iterdir()] == ["result.json"]
-    assert path.stat().st_mode & 0o444 == 0o444 & ~storage._UMASK  # readable as umask allows
+    assert path.stat().st_mode & 0o444 == 0o444 & ~pisrl.storage._UMASK  # readable as umask allows
 
 
 def test_failed_write_keeps_the_old_content(tmp_path):

@@ -96,10 +96,9 @@ from typing import NamedTuple
 import numba
 import numpy as np
 
-from pisrl import validation
+from pisrl import storage, validation
 from pisrl.algorithm import casebase_cells as cells
 from pisrl.algorithm import casebase_index as index
-from pisrl.experiments import storage
 
 # --------------------------------------------------------------------------------------------
 # Storage
