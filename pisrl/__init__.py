@@ -21,11 +21,12 @@ except PackageNotFoundError:  # running from a source tree that is not installed
     __version__ = "0.1.0"
 
 from pisrl.algorithm.casebase import CaseBase
-from pisrl.algorithm.fig3_imitation import ImitationConfig, ImitationResult
+from pisrl.algorithm.config import ImitationConfig, ImprovementConfig
+from pisrl.algorithm.fig3_imitation import ImitationResult
 from pisrl.api import EvolutionRun, evolve, imitate, improve
 from pisrl.comparators.evolution import EvolutionConfig
 from pisrl.comparators.shield import ShieldConfig
-from pisrl.experiments.step2 import ImprovementConfig, ImprovementResult
+from pisrl.experiments.step2 import ImprovementResult
 from pisrl.sim.env import ENV_ID, register
 
 register()

@@ -22,13 +22,14 @@ from pathlib import Path
 import numpy as np
 
 from pisrl.algorithm.casebase import CaseBase
-from pisrl.algorithm.fig3_imitation import ImitationConfig, ImitationResult
+from pisrl.algorithm.config import ImitationConfig, ImprovementConfig
+from pisrl.algorithm.fig3_imitation import ImitationResult
 from pisrl.algorithm.fig3_imitation import imitate as _imitate
 from pisrl.comparators import evolution, shield
 from pisrl.comparators.evolution import EvolutionConfig, EvolutionResult
 from pisrl.comparators.shield import ShieldConfig
 from pisrl.experiments import step2, storage
-from pisrl.experiments.step2 import ImprovementConfig, ImprovementResult
+from pisrl.experiments.step2 import ImprovementResult
 
 
 @contextmanager

@@ -13,19 +13,40 @@ checked here.
   kernel writes into (it must already be that exact array: never a converted copy);
 * :func:`compiled_with_checks` — makes a compiled kernel checked when Python calls it and
   unchanged when compiled code calls it.
+
+The configurations (PI-SRL's :mod:`pisrl.algorithm.config`, the comparators') check their fields
+with the ``field_*`` functions: :func:`field_real`, :func:`field_integer`, :func:`field_boolean`
+and :func:`field_choice` read ``config.<name>``, store the value converted (optionally) and raise
+:func:`field_error`, a ``ValueError`` naming ``<Class>.<name>`` and what it accepts;
+:func:`from_mapping` builds a configuration from its JSON dict.
+
+Imports: numpy, numba and the standard library only (no other module of the package).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import inspect
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 
 import numpy as np
 from numba.extending import overload
 
-__all__ = ["array", "boolean", "compiled_with_checks", "integer", "real"]
+__all__ = [
+    "array",
+    "boolean",
+    "compiled_with_checks",
+    "field_boolean",
+    "field_choice",
+    "field_error",
+    "field_integer",
+    "field_real",
+    "from_mapping",
+    "integer",
+    "real",
+]
 
 
 def boolean(value, name: str) -> bool:
@@ -197,3 +218,98 @@ def compiled_with_checks(kernel, check: Callable) -> Callable:
     overload(checked, inline=inline)(implementation)
     checked.kernel = kernel
     return checked
+
+
+# ---------------------------------------------------------------------------------------------
+# The fields of a configuration
+# ---------------------------------------------------------------------------------------------
+def field_error(config, name: str, allowed: str, value) -> ValueError:
+    """The error of the field ``name`` of a configuration: ``ValueError("<Class>.<name> must be
+    <allowed>, got <value>")``. Always a ``ValueError``: a configuration is read from JSON, where a
+    value of the wrong type is a wrong value."""
+    return ValueError(f"{type(config).__name__}.{name} must be {allowed}, got {value!r}")
+
+
+def _bounds_text(lo, hi, lo_open: bool = False, hi_open: bool = False) -> str:
+    """A configuration field's range, its bounds written exactly (``(0.0, 10.0]``, ``>= 1``)."""
+    exact = [
+        None if b is None else str(float(b) if isinstance(b, float) else int(b)) for b in (lo, hi)
+    ]
+    return _range_text(*exact, lo_open, hi_open) if lo is not None or hi is not None else ""
+
+
+def field_integer(config, name: str, lo=None, hi=None, *, convert: bool = True) -> int:
+    """Check that the field ``name`` of the (frozen) ``config`` is an integer (not a bool) in
+    ``[lo, hi]`` (``None``: unbounded), else :func:`field_error`; with ``convert`` a numpy
+    integer is stored back as an ``int``. Returns the value as an ``int``."""
+    value = getattr(config, name)
+    allowed = _bounds_text(lo, hi)
+    if isinstance(value, bool | np.bool_) or not isinstance(value, int | np.integer):
+        raise field_error(config, name, f"an integer {allowed}".rstrip(), value)
+    if (lo is not None and value < lo) or (hi is not None and value > hi):
+        raise field_error(config, name, allowed, value)
+    if convert:
+        object.__setattr__(config, name, int(value))
+    return int(value)
+
+
+def field_real(
+    config,
+    name: str,
+    lo=None,
+    hi=None,
+    *,
+    lo_open: bool = False,
+    hi_open: bool = False,
+    convert: bool = True,
+) -> float:
+    """Check that the field ``name`` of the (frozen) ``config`` is a finite real number (not a
+    bool) in the range (bounds inclusive unless ``lo_open``/``hi_open``), else
+    :func:`field_error`; with ``convert`` it is stored back as a ``float``. Returns it as one."""
+    value = getattr(config, name)
+    allowed = _bounds_text(lo, hi, lo_open, hi_open) or "finite"
+    if isinstance(value, bool | np.bool_) or not isinstance(
+        value, int | float | np.integer | np.floating
+    ):
+        raise field_error(config, name, f"a number {allowed}", value)
+    x = float(value)
+    if not math.isfinite(x) or (
+        (lo is not None and (x < lo or (lo_open and x == lo)))
+        or (hi is not None and (x > hi or (hi_open and x == hi)))
+    ):
+        raise field_error(config, name, allowed, value)
+    if convert:
+        object.__setattr__(config, name, x)
+    return x
+
+
+def field_boolean(config, name: str, *, convert: bool = True) -> bool:
+    """Check that the field ``name`` of ``config`` is ``True`` or ``False`` (numpy's too), else
+    :func:`field_error`; with ``convert`` it is stored back as a ``bool``."""
+    value = getattr(config, name)
+    if not isinstance(value, bool | np.bool_):
+        raise field_error(config, name, "True or False", value)
+    if convert:
+        object.__setattr__(config, name, bool(value))
+    return bool(value)
+
+
+def field_choice(config, name: str, choices: Sequence) -> None:
+    """Check that the field ``name`` of ``config`` is one of ``choices``, else
+    :func:`field_error`."""
+    value = getattr(config, name)
+    if value not in choices:
+        raise field_error(config, name, f"one of {tuple(choices)}", value)
+
+
+def from_mapping(cls, d: Mapping):
+    """``cls(**d)`` for the configuration dataclass ``cls``, once ``d`` is known to be a dict
+    that names only fields of ``cls`` (``TypeError`` for another object, ``ValueError`` naming
+    the unknown parameters and the known ones)."""
+    if not isinstance(d, dict):
+        raise TypeError(f"a {cls.__name__} is read from a dict, got {type(d).__name__}")
+    names = {f.name for f in dataclasses.fields(cls)}
+    unknown = sorted(set(d) - names)
+    if unknown:
+        raise ValueError(f"unknown {cls.__name__} parameters {unknown}; known: {sorted(names)}")
+    return cls(**d)

@@ -55,7 +55,7 @@ from typing import NamedTuple
 import numba
 import numpy as np
 
-from pisrl import portable, validation
+from pisrl import portable
 from pisrl.algorithm.casebase import (
     CaseBase,
     add_case,
@@ -64,12 +64,13 @@ from pisrl.algorithm.casebase import (
     mark_used,
     settle_index,
 )
-from pisrl.algorithm.fig4_management import MANAGEMENTS, NO_LIMIT, manage, manage_lfu
+from pisrl.algorithm.config import ImitationConfig
+from pisrl.algorithm.config import check_imitation_fields as check_imitation_fields
+from pisrl.algorithm.config import check_management as check_management
+from pisrl.algorithm.fig4_management import NO_LIMIT, manage, manage_lfu
 from pisrl.algorithm.safety import NO_NOISE, clip_action, safety_step
-from pisrl.sim import mdps
 from pisrl.sim.helicopter import (
     ACTION_SIZE,
-    EPISODE_STEPS,
     OBS_SIZE,
     STATE_SIZE,
     as_wind,
@@ -232,82 +233,6 @@ def policy_episode(
         if crashed:
             break
     return total, crashed, k, teacher_steps
-
-
-@dataclass(frozen=True)
-class ImitationConfig:
-    """Parameters of step 1 (Fig. 3 with Fig. 4); the defaults are the replication's step 1
-    (``docs/decisions.md`` and :mod:`pisrl.experiments.step1` say how each was chosen)."""
-
-    theta: float = 0.141
-    """θ, the safety threshold: a state is known when its nearest case is nearer than θ (Eq. 1).
-    0.141: the largest candidate of the θ procedure whose case-base policy never crashed and lost
-    at most 5 % of the teacher's mean return."""
-    mu: int = 50_000
-    """μ, the maximum size of the case base (Fig. 4, with the D1 hard cap)."""
-    phi: int = 10
-    """φ, Fig. 4 deletes cases unused for more than φ episodes once ‖CB‖ > μ."""
-    max_episodes: int = 100
-    """D3, the budget: stop after this many episodes (imitation keeps adding a few cases per
-    episode, so the budget, not "no new case", ends step 1)."""
-    min_new_cases: int = 1
-    """D3: stop after an episode that added fewer than this many cases (1: none added)."""
-    hard_cap: bool = True
-    """D1, the hard cap of Fig. 4."""
-    wind: str = "2009-1"
-    """The MDP (a name accepted by :func:`pisrl.sim.helicopter.as_wind`)."""
-    noise: bool = True
-    """Gust noise on (the competition's setting)."""
-    steps: int = EPISODE_STEPS
-    """maxEpisodeLength."""
-    full_altitude: bool = False
-    """The simulator's optional altitude crash test."""
-    management: str = "fig4"
-    """The management routine: ``"fig4"`` (Fig. 4 with μ, φ and D1, after every addition) or
-    ``"lfu"`` (D19: least-frequently-used removal down to ``eta`` after every episode)."""
-    eta: int | None = None
-    """η, the case base's maximum size under ``management="lfu"`` (the journal's Eq. 6); must be
-    None with ``"fig4"``."""
-
-    def __post_init__(self):
-        # Checked, not converted: the configuration is part of a run's identity.
-        check_imitation_fields(self, "ImitationConfig")
-        mdps.check_wind(self.wind, "ImitationConfig.wind")
-        validation.boolean(self.noise, "ImitationConfig.noise")
-        validation.boolean(self.full_altitude, "ImitationConfig.full_altitude")
-
-
-def check_imitation_fields(config, owner: str) -> None:
-    """The checks of the Fig. 3 parameters ``config`` shares with :class:`ImitationConfig` (θ,
-    μ, φ, D3's budget and threshold, D1, the episode length, the management): ``TypeError`` or
-    ``ValueError`` naming ``owner``'s field. A numpy integer η is stored as an ``int``."""
-    validation.real(config.theta, f"{owner}.theta", 0.0, lo_open=True)
-    validation.integer(config.mu, f"{owner}.mu", 1)
-    validation.integer(config.phi, f"{owner}.phi", 0)
-    validation.integer(config.max_episodes, f"{owner}.max_episodes", 1)
-    validation.integer(config.min_new_cases, f"{owner}.min_new_cases", 0)
-    validation.boolean(config.hard_cap, f"{owner}.hard_cap")
-    validation.integer(config.steps, f"{owner}.steps", 1, EPISODE_STEPS)
-    check_management(owner, config.management, config.eta)
-    if config.eta is not None:  # JSON round trip
-        object.__setattr__(config, "eta", int(config.eta))
-
-
-def check_management(owner: str, management, eta) -> None:
-    """``ValueError`` naming ``owner``'s field unless (management, eta) is ("fig4", None) or
-    ("lfu", an integer ≥ 1)."""
-    if management not in MANAGEMENTS:
-        raise ValueError(f"{owner}.management must be one of {MANAGEMENTS}, got {management!r}")
-    if management == "lfu":
-        if isinstance(eta, bool) or not isinstance(eta, int | np.integer) or eta < 1:
-            raise ValueError(
-                f"{owner}.eta must be an integer >= 1 with management='lfu', got {eta!r}"
-            )
-    elif eta is not None:
-        raise ValueError(
-            f"{owner}.eta must be None with management='fig4' (Fig. 4 bounds the case base by "
-            f"mu), got {eta!r}"
-        )
 
 
 class ImitationHistory(NamedTuple):

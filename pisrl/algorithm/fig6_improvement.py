@@ -87,8 +87,6 @@ final evaluation) is :mod:`pisrl.experiments.step2`.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
-
 import numba
 import numpy as np
 
@@ -103,6 +101,7 @@ from pisrl.algorithm.casebase import (
     replace_case,
     settle_index,
 )
+from pisrl.algorithm.config import ImprovementConfig
 from pisrl.algorithm.safety import safety_step
 from pisrl.sim import helicopter
 from pisrl.sim.helicopter import (
@@ -117,9 +116,6 @@ from pisrl.sim.helicopter import (
     start_episode,
     step_reward,
 )
-
-if TYPE_CHECKING:
-    from pisrl.experiments.step2 import ImprovementConfig
 
 
 @numba.njit(cache=True)
@@ -355,8 +351,6 @@ def learning_episode(
 ) -> EpisodeOutcome:
     """Run Fig. 6 for one episode on ``case_base`` (in place); the random numbers are given:
     ``gusts`` (n, 6), ``explore`` (n, 4) standard normals (n ≤ 6000)."""
-    from pisrl.experiments.step2 import ImprovementConfig
-
     check_helicopter_case_base(case_base, deep=False)  # once per episode: the O(1) checks
     if not isinstance(config, ImprovementConfig):
         raise TypeError(f"config must be an ImprovementConfig, got {type(config).__name__}")

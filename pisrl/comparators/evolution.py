@@ -97,10 +97,11 @@ Randomness (SPEC 7)
 
 from __future__ import annotations
 
+import functools
 import math
 import time
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
@@ -215,46 +216,45 @@ class EvolutionConfig:
     of D26"""
 
     def __post_init__(self):
+        # Checked, not converted: the configuration is the run's identity (its saved files).
+        integer = functools.partial(validation.field_integer, self, convert=False)
+        real = functools.partial(validation.field_real, self, lo_open=True, convert=False)
+        choice = functools.partial(validation.field_choice, self)
         object.__setattr__(self, "mdp", mdps.check_mdp(self.mdp, f"{type(self).__name__}.mdp"))
-        if self.start not in STARTS:
-            raise ValueError(f"start must be one of {STARTS}, got {self.start!r}")
+        choice("start", STARTS)
         if self.structure is not None and self.structure not in STRUCTURES:
-            raise ValueError(
-                f"structure must be None or one of {STRUCTURES}, got {self.structure!r}"
+            raise validation.field_error(
+                self, "structure", f"None or one of {STRUCTURES}", self.structure
             )
-        _check_int("hidden", self.hidden, 0, 64)
+        integer("hidden", 0, 64)
         if self.population is not None:
-            _check_int("population", self.population, 2, 10_000)
+            integer("population", 2, 10_000)
         if self.sigma0 is not None:
-            _check_float("sigma0", self.sigma0, 0.0, 10.0)
-        _check_float("init_scale", self.init_scale, 0.0, 10.0)
-        _check_int("budget_steps", self.budget_steps, 1, 10**12)
-        _check_int("episode_steps", self.episode_steps, 1, EPISODE_STEPS)
-        _check_int("final_episodes", self.final_episodes, 1, 10**9)
-        _check_int("eval_episodes", self.eval_episodes, 1, 100_000)
-        _check_int("checkpoint_every", self.checkpoint_every, 1, 10**9)
-        if self.gusts not in GUSTS:
-            raise ValueError(f"gusts must be one of {GUSTS}, got {self.gusts!r}")
-        if self.steps not in STEPS:
-            raise ValueError(f"steps must be one of {STEPS}, got {self.steps!r}")
-        _check_float("step_floor", self.step_floor, 0.0, 10.0)
-        if self.search not in SEARCHES:
-            raise ValueError(f"search must be one of {SEARCHES}, got {self.search!r}")
-        _check_int("ga_elite", self.ga_elite, 1, 9_999)
-        _check_float("ga_blend", self.ga_blend, 0.0, 1.0)
+            real("sigma0", 0.0, 10.0)
+        real("init_scale", 0.0, 10.0)
+        integer("budget_steps", 1, 10**12)
+        integer("episode_steps", 1, EPISODE_STEPS)
+        integer("final_episodes", 1, 10**9)
+        integer("eval_episodes", 1, 100_000)
+        integer("checkpoint_every", 1, 10**9)
+        choice("gusts", GUSTS)
+        choice("steps", STEPS)
+        real("step_floor", 0.0, 10.0)
+        choice("search", SEARCHES)
+        integer("ga_elite", 1, 9_999)
+        real("ga_blend", 0.0, 1.0)
         if self.search == "tiny-ga" and self.ga_elite >= self.lam:
-            raise ValueError(
-                f"ga_elite must be below the population {self.lam}, got {self.ga_elite}"
+            raise validation.field_error(
+                self, "ga_elite", f"below the population {self.lam}", self.ga_elite
             )
-        if self.champion not in CHAMPIONS:
-            raise ValueError(f"champion must be one of {CHAMPIONS}, got {self.champion!r}")
+        choice("champion", CHAMPIONS)
         if self.mirrored is not None and not isinstance(self.mirrored, bool):
-            raise ValueError(f"mirrored must be None, True or False, got {self.mirrored!r}")
+            raise validation.field_error(self, "mirrored", "None, True or False", self.mirrored)
         if self.integral is not None:
-            _check_float("integral", self.integral, 0.0, 100.0)
+            real("integral", 0.0, 100.0)
         for name in ("batched", "full_altitude"):
             if not isinstance(getattr(self, name), bool):
-                raise ValueError(f"{name} must be True or False, got {getattr(self, name)!r}")
+                raise validation.field_error(self, name, "True or False", getattr(self, name))
 
     @property
     def network(self) -> str:
@@ -300,27 +300,7 @@ class EvolutionConfig:
 
     @classmethod
     def from_dict(cls, d) -> EvolutionConfig:
-        names = {f.name for f in fields(cls)}
-        unknown = sorted(set(d) - names)
-        if unknown:
-            raise ValueError(
-                f"unknown EvolutionConfig parameters {unknown}; known: {sorted(names)}"
-            )
-        return cls(**d)
-
-
-def _check_int(name, value, lo, hi):
-    if isinstance(value, bool) or not isinstance(value, int | np.integer):
-        raise ValueError(f"{name} must be an integer in [{lo}, {hi}], got {value!r}")
-    if not lo <= value <= hi:
-        raise ValueError(f"{name} must be in [{lo}, {hi}], got {value}")
-
-
-def _check_float(name, value, lo, hi):
-    if isinstance(value, bool) or not isinstance(value, int | float | np.floating | np.integer):
-        raise ValueError(f"{name} must be a number in ({lo}, {hi}], got {value!r}")
-    if not (math.isfinite(value) and lo < value <= hi):
-        raise ValueError(f"{name} must be in ({lo}, {hi}], got {value!r}")
+        return validation.from_mapping(cls, d)
 
 
 #: The named configurations (``docs/decisions.md``): "default" (the strongest found, the

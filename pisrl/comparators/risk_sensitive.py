@@ -48,7 +48,7 @@ from pathlib import Path
 import numba
 import numpy as np
 
-from pisrl import portable
+from pisrl import portable, validation
 from pisrl.algorithm import fig4_management as management
 from pisrl.algorithm import fig5_montecarlo as montecarlo
 from pisrl.algorithm.casebase import (
@@ -123,40 +123,22 @@ class RiskConfig:
     full_altitude: bool = False
 
     def __post_init__(self):
-        def real(name, lo, hi, lo_open=False):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int | float | np.integer | np.floating):
-                raise ValueError(f"RiskConfig.{name} must be a number, got {v!r}")
-            v = float(v)
-            if not (math.isfinite(v) and (v > lo if lo_open else v >= lo) and v <= hi):
-                lb = "(" if lo_open else "["
-                raise ValueError(f"RiskConfig.{name} must be in {lb}{lo:g}, {hi:g}], got {v!r}")
-            object.__setattr__(self, name, v)
-
-        def integer(name, lo):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int | np.integer) or v < lo:
-                raise ValueError(f"RiskConfig.{name} must be an integer >= {lo}, got {v!r}")
-            object.__setattr__(self, name, int(v))
-
-        real("xi", 0.0, math.inf)
-        real("sigma", 0.0, 1.0)
-        real("theta", 0.0, math.inf, lo_open=True)
-        real("alpha", 0.0, 1.0, lo_open=True)
-        real("gamma", 0.0, 1.0)
-        real("value_scale", 0.0, math.inf, lo_open=True)
+        real, integer = validation.field_real, validation.field_integer
+        real(self, "xi", 0.0)
+        real(self, "sigma", 0.0, 1.0)
+        real(self, "theta", 0.0, lo_open=True)
+        real(self, "alpha", 0.0, 1.0, lo_open=True)
+        real(self, "gamma", 0.0, 1.0)
+        real(self, "value_scale", 0.0, lo_open=True)
         if self.reach is not None:
             if not (isinstance(self.reach, int | float) and self.reach >= self.theta):
-                raise ValueError(f"RiskConfig.reach must be None or >= theta, got {self.reach!r}")
+                raise validation.field_error(self, "reach", "None or >= theta", self.reach)
             object.__setattr__(self, "reach", float(self.reach))
-        integer("eta", 1)
-        integer("mc_episodes", 1)
-        integer("budget_episodes", 1)
+        integer(self, "eta", 1)
+        integer(self, "mc_episodes", 1)
+        integer(self, "budget_episodes", 1)
         object.__setattr__(self, "mdp", mdps.check_mdp(self.mdp, "RiskConfig.mdp"))
-        if not isinstance(self.full_altitude, bool):
-            raise ValueError(
-                f"RiskConfig.full_altitude must be True or False, got {self.full_altitude!r}"
-            )
+        validation.field_boolean(self, "full_altitude")
 
     def to_dict(self) -> dict:
         out = asdict(self)
@@ -166,13 +148,7 @@ class RiskConfig:
 
     @classmethod
     def from_dict(cls, d: dict) -> RiskConfig:
-        if not isinstance(d, dict):
-            raise TypeError(f"a RiskConfig is read from a dict, got {type(d).__name__}")
-        names = set(cls.__dataclass_fields__)
-        unknown = sorted(set(d) - names)
-        if unknown:
-            raise ValueError(f"unknown RiskConfig parameters {unknown}; known: {sorted(names)}")
-        return cls(**d)
+        return validation.from_mapping(cls, d)
 
 
 class RiskCaseBase:

@@ -78,6 +78,7 @@ learning and not counted in the learning budget (they never crash; their steps a
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -85,7 +86,7 @@ from pathlib import Path
 import numba
 import numpy as np
 
-from pisrl import portable
+from pisrl import portable, validation
 from pisrl.algorithm import casebase as cbm
 from pisrl.algorithm.safety import known_case
 from pisrl.comparators import evolution as ev
@@ -155,24 +156,28 @@ class ShieldConfig(ev.EvolutionConfig):
 
     def __post_init__(self):
         super().__post_init__()
-        if self.shield not in SHIELDS:
-            raise ValueError(f"shield must be one of {SHIELDS}, got {self.shield!r}")
-        if self.fitness not in FITNESSES:
-            raise ValueError(f"fitness must be one of {FITNESSES}, got {self.fitness!r}")
+        # Checked, not converted, as the evolutionary learner's own fields.
+        integer = functools.partial(validation.field_integer, self, convert=False)
+        real = functools.partial(validation.field_real, self, lo_open=True, convert=False)
+        validation.field_choice(self, "shield", SHIELDS)
+        validation.field_choice(self, "fitness", FITNESSES)
         for name in ("velocity", "position", "rate", "attitude", "add_radius"):
-            ev._check_float(name, getattr(self, name), 0.0, 1.0)
-        ev._check_float("theta", self.theta, 0.0, 100.0)
+            real(name, 0.0, 1.0)
+        real("theta", 0.0, 100.0)
         h = self.tilt_horizon
         if isinstance(h, bool) or not isinstance(h, int | float) or not 0.0 <= h <= 5.0:
-            raise ValueError(f"tilt_horizon must be a number of seconds in [0, 5], got {h!r}")
-        ev._check_int("seed_episodes", self.seed_episodes, 1, 10_000)
-        ev._check_int("max_cases", self.max_cases, 1, 100_000_000)
+            raise validation.field_error(self, "tilt_horizon", "a number of seconds in [0, 5]", h)
+        integer("seed_episodes", 1, 10_000)
+        integer("max_cases", 1, 100_000_000)
         if self.handback_steps is not None:
-            ev._check_int("handback_steps", self.handback_steps, 0, EPISODE_STEPS)
+            integer("handback_steps", 0, EPISODE_STEPS)
         if self.batched:
-            raise ValueError(
-                "batched must be False: shielded candidates fly one by one (the safety shield's "
-                "visited states grow between candidates)"
+            raise validation.field_error(
+                self,
+                "batched",
+                "False: shielded candidates fly one by one (the safety shield's visited states "
+                "grow between candidates)",
+                self.batched,
             )
 
     def to_dict(self) -> dict:

@@ -157,7 +157,7 @@ def journal_step2(sigma: float, **overrides):
     of :data:`EPISODES` learning episodes after the Monte Carlo episodes (D23). α, γ and the
     Monte Carlo episodes (the journal gives no values) stay this project's; ``overrides``
     replace fields."""
-    from pisrl.experiments.step2 import ImprovementConfig
+    from pisrl.algorithm.config import ImprovementConfig
 
     fields = {
         "theta": THETA,

@@ -16,14 +16,15 @@ is what it was before the option existed.
 from __future__ import annotations
 
 import os
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
 
 from pisrl import validation
 from pisrl.algorithm.casebase import CaseBase
-from pisrl.algorithm.fig3_imitation import ImitationConfig, check_imitation_fields, imitate
+from pisrl.algorithm.config import ImitationConfig, check_imitation_fields
+from pisrl.algorithm.fig3_imitation import imitate
 from pisrl.experiments import storage
 from pisrl.experiments.evaluation import (
     Evaluation,
@@ -134,13 +135,7 @@ class Step1Config:
 
     @classmethod
     def from_dict(cls, d) -> Step1Config:
-        if not isinstance(d, dict):
-            raise TypeError(f"a Step1Config is read from a dict, got {type(d).__name__}")
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(d) - known)
-        if unknown:
-            raise ValueError(f"unknown Step1Config parameters {unknown}; known: {sorted(known)}")
-        return cls(**d)
+        return validation.from_mapping(cls, d)
 
 
 #: Fields added with the journal options: left out of :meth:`Step1Config.to_dict` at these values.

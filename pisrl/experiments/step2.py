@@ -36,269 +36,32 @@ the options existed):
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
 from pisrl import portable
 from pisrl.algorithm import fig5_montecarlo as montecarlo
 from pisrl.algorithm.casebase import CaseBase, check_helicopter_case_base
-from pisrl.algorithm.fig3_imitation import check_management
+from pisrl.algorithm.config import MAX_REWARD_STARTS as MAX_REWARD_STARTS
+from pisrl.algorithm.config import NOISE_MODES as NOISE_MODES
+from pisrl.algorithm.config import VALUE_UPDATES as VALUE_UPDATES
+from pisrl.algorithm.config import ImprovementConfig
 from pisrl.algorithm.fig6_improvement import EpisodeBuffers, learning_episode
 from pisrl.experiments import step1, storage
 from pisrl.experiments.evaluation import evaluate
 from pisrl.experiments.stats import mean_interval
-from pisrl.sim import helicopter, mdps
+from pisrl.sim import helicopter
 from pisrl.sim.helicopter import ACTION_SIZE, EPISODE_STEPS
 
 RESULT_FORMAT = "pisrl.improvement"
 RESULT_VERSION = 1
 SEED_CHILDREN = ("step1", "mc", "gusts", "explore", "eval")
 ACTION_NAMES = ("aileron", "elevator", "rudder", "collective")
-NOISE_MODES = ("per_step", "per_episode")
-MAX_REWARD_STARTS = ("mc_best", "mc_mean", "zero")
-VALUE_UPDATES = ("positive", "always")
-
-
-# ---------------------------------------------------------------------------------------------
-# Configuration
-# ---------------------------------------------------------------------------------------------
-@dataclass(frozen=True)
-class ImprovementConfig:
-    """Every parameter of step 2 (Fig. 5 and Fig. 6).
-
-    θ, σ, Θ, γ, α, μ, φ and ``mc_episodes`` are the output of
-    ``replication/procedures/step2_parameters.py`` (seed 20240; σ and Θ rounded to three
-    significant digits), which prints the evidence for each; each field's line below says what it
-    is and why it has its default.
-    """
-
-    theta: float = step1.THETA
-    """θ, the safety threshold on Eq. 1 distances: step 1's (the same known region)."""
-    sigma: float | tuple[float, float, float, float] = (0.0119, 0.0171, 0.00125, 0.0125)
-    """σ of Eq. 2 per action (D8): each action's sd in the step-1 case base (Fig. 9), κ = 1."""
-    Theta: float = 1825.0
-    """Θ: update when the return > best − Θ (Fig. 6 (d)): the sd of the MC returns (gusts)."""
-    gamma: float = 1.0
-    """γ, the TD discount of Fig. 6 (d): 1, the task is undiscounted (D16)."""
-    alpha: float = 0.1
-    """α, the TD step size of Fig. 6 (d): 1/mc_episodes, a TD update weighs like one MC return."""
-    mu: int = 81_000
-    """μ, the case base's maximum size (Fig. 4, D1): twice step 1's size, room to add cases."""
-    phi: int = 29
-    """φ, delete cases unused for more than φ episodes (Fig. 4): 90 % of used cases survive."""
-    hard_cap: bool = True
-    """D1: Fig. 4 also deletes least recently used cases down to μ (the listing alone does not)."""
-    mc_episodes: int = 10
-    """Episodes of Fig. 5 (the MC values); they count against the budget (D12)."""
-    gamma_mc: float = 1.0
-    """γ_MC, discount of the MC returns (Fig. 5) and of (c): 1, undiscounted, literal (D16)."""
-    budget_steps: int = 6_000_000
-    """Simulator steps of step 2 (MC episodes included, D12, D13): the competition's budget."""
-    budget_episodes: int | None = None
-    """D23: learning episodes of Fig. 6 after the MC episodes (the journal: 5 000), whatever
-    their lengths; ``budget_steps`` is then unused (and must stay at its default). None: the
-    step budget."""
-    noise: str = "per_step"
-    """Eq. 2 noise redrawn every step ("per_step", literal) or once per episode (D9)."""
-    safety: bool = True
-    """The teacher acts in unknown states (the safety function); False is the ablation (D11)."""
-    max_reward_start: str = "mc_best"
-    """Start of maxTotalRwEpisode: the best MC return (D6), their mean ("mc_mean") or the
-    listing's 0 ("zero")."""
-    mdp: str | tuple[float, ...] = "2009-1"
-    """The environment: a :mod:`pisrl.sim.mdps` name (a training MDP, ``"sampled-2009-<seed>"``)
-    or a parameter vector; the paper's MDP by default."""
-    full_altitude: bool = False
-    """Add ``|p_D| > 20`` m to the crash test: off, as the competition."""
-    checkpoint_every: int = 50
-    """Learning episodes between checkpoints (about 10 s of work at full speed)."""
-    eval_episodes: int = 100
-    """Fresh seeded episodes of the final greedy case-base policy: the paper's count for Fig. 7."""
-    management: str = "fig4"
-    """``"fig4"`` (Fig. 4 with μ, φ and D1) or ``"lfu"`` (D19, the journal's removal down to η)."""
-    eta: int | None = None
-    """η of ``management="lfu"`` (the journal's Eq. 6, published 49 735); None with "fig4"."""
-    Theta_relative: float | None = None
-    """D20: Θ as a fraction of ``|maxTotalRwEpisode|`` (the journal: 0.05); None: ``Theta``."""
-    delta_mask: bool = True
-    """D31: replace a known case only when δ > 0 (the listing); False: every known case of an
-    accepted episode."""
-    value_update: str = "positive"
-    """D34: V of a known case learns only with its action, when δ > 0 ("positive", the listing)
-    or from every δ of an accepted episode ("always", CACLA, the paper's reference [22])."""
-    unvisited_value: str = "zero"
-    """D32: V of a case no Monte Carlo episode visited: 0 ("zero", as before) or the lowest V of
-    the visited cases ("lowest")."""
-    best_decay: float = 0.0
-    """D33: after every uncrashed episode below it, maxTotalRwEpisode moves this fraction of the
-    way down to the episode's return; 0: the listing's ratchet (it only rises)."""
-
-    def __post_init__(self):
-        def bad(name, allowed, value):
-            raise ValueError(f"ImprovementConfig.{name} must be {allowed}, got {value!r}")
-
-        def real(name, lo, hi, *, lo_open=False, hi_open=False):
-            v = getattr(self, name)
-            ok = isinstance(v, int | float | np.integer | np.floating) and not isinstance(v, bool)
-            if ok:
-                v = float(v)
-                ok = math.isfinite(v) and (v > lo if lo_open else v >= lo)
-                ok = ok and (v < hi if hi_open else v <= hi)
-            if not ok:
-                lb, rb = "(" if lo_open else "[", ")" if hi_open else "]"
-                bad(name, f"a finite number in {lb}{lo:g}, {hi:g}{rb}", v)
-            object.__setattr__(self, name, v)
-
-        def integer(name, lo, hi=None):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int | np.integer) or v < lo:
-                bad(name, f"an integer >= {lo}" + (f" and <= {hi}" if hi else ""), v)
-            if hi is not None and v > hi:
-                bad(name, f"an integer >= {lo} and <= {hi}", v)
-            object.__setattr__(self, name, int(v))
-
-        real("theta", 0.0, math.inf, lo_open=True, hi_open=True)
-        sigma = self.sigma
-        if isinstance(sigma, list | tuple | np.ndarray):
-            try:
-                arr = np.asarray(sigma, dtype=np.float64) if len(sigma) == 4 else None
-            except (TypeError, ValueError):  # strings, nested lists
-                arr = None
-            if arr is None or arr.shape != (4,) or not np.all(np.isfinite(arr)) or arr.min() < 0:
-                bad(
-                    "sigma",
-                    "a number >= 0 or 4 numbers >= 0 (aileron, elevator, rudder, collective)",
-                    sigma,
-                )
-            object.__setattr__(self, "sigma", tuple(float(x) for x in arr))
-        else:
-            real("sigma", 0.0, math.inf, hi_open=True)
-        real("Theta", 0.0, math.inf, hi_open=True)
-        real("gamma", 0.0, 1.0)
-        real("alpha", 0.0, 1.0, lo_open=True)
-        integer("mu", 1)
-        integer("phi", 0)
-        integer("mc_episodes", 1)
-        real("gamma_mc", 0.0, 1.0, lo_open=True)
-        integer("budget_steps", 1)
-        if self.noise not in NOISE_MODES:
-            bad("noise", f"one of {NOISE_MODES}", self.noise)
-        if not isinstance(self.safety, bool | np.bool_):
-            bad("safety", "True or False", self.safety)
-        object.__setattr__(self, "safety", bool(self.safety))
-        if self.max_reward_start not in MAX_REWARD_STARTS:
-            bad("max_reward_start", f"one of {MAX_REWARD_STARTS}", self.max_reward_start)
-        try:
-            object.__setattr__(self, "mdp", mdps.check_mdp(self.mdp))
-        except (ValueError, TypeError) as err:
-            bad("mdp", f"an MDP name or a parameter vector ({err})", self.mdp)
-        if not isinstance(self.hard_cap, bool | np.bool_):
-            bad("hard_cap", "True or False", self.hard_cap)
-        object.__setattr__(self, "hard_cap", bool(self.hard_cap))
-        if not isinstance(self.full_altitude, bool | np.bool_):
-            bad("full_altitude", "True or False", self.full_altitude)
-        object.__setattr__(self, "full_altitude", bool(self.full_altitude))
-        integer("checkpoint_every", 1)
-        integer("eval_episodes", 1)
-        check_management("ImprovementConfig", self.management, self.eta)
-        if self.eta is not None:
-            object.__setattr__(self, "eta", int(self.eta))
-        if self.Theta_relative is not None:
-            real("Theta_relative", 0.0, 1.0)
-        if not isinstance(self.delta_mask, bool | np.bool_):
-            bad("delta_mask", "True or False", self.delta_mask)
-        object.__setattr__(self, "delta_mask", bool(self.delta_mask))
-        if self.value_update not in VALUE_UPDATES:
-            bad("value_update", f"one of {VALUE_UPDATES}", self.value_update)
-        if self.unvisited_value not in montecarlo.UNVISITED:
-            bad("unvisited_value", f"one of {montecarlo.UNVISITED}", self.unvisited_value)
-        real("best_decay", 0.0, 1.0, hi_open=True)
-        if self.budget_episodes is not None:
-            integer("budget_episodes", 1, 10**7)
-            if self.budget_steps != _BUDGET_STEPS_DEFAULT:
-                bad(
-                    "budget_steps",
-                    f"its default {_BUDGET_STEPS_DEFAULT} when budget_episodes is set (the two "
-                    "budgets exclude each other, D23)",
-                    self.budget_steps,
-                )
-        if self.budget_steps < (self.mc_episodes + 1) * EPISODE_STEPS:
-            bad(
-                "budget_steps",
-                f"at least (mc_episodes + 1)·6000 = "
-                f"{(self.mc_episodes + 1) * EPISODE_STEPS} (MC episodes count, D12)",
-                self.budget_steps,
-            )
-
-    @property
-    def max_steps(self) -> int:
-        """The most simulator steps step 2 can fly: ``budget_steps``, or with
-        ``budget_episodes`` the MC and learning episodes all flown to their end."""
-        if self.budget_episodes is None:
-            return self.budget_steps
-        return (self.mc_episodes + self.budget_episodes) * EPISODE_STEPS
-
-    def budget_left(self, learning_episodes: int, steps_done: int) -> bool:
-        """Whether another learning episode is flown: the episode budget not reached, or a whole
-        episode still fits in the step budget (D13)."""
-        if self.budget_episodes is not None:
-            return learning_episodes < self.budget_episodes
-        return steps_done + EPISODE_STEPS <= self.budget_steps
-
-    @property
-    def sigma_vector(self) -> np.ndarray:
-        """σ per action dimension (aileron, elevator, rudder, collective), D8."""
-        return np.broadcast_to(np.asarray(self.sigma, dtype=np.float64), (ACTION_SIZE,)).copy()
-
-    def replace(self, **changes) -> ImprovementConfig:
-        return dataclasses.replace(self, **changes)
-
-    def to_dict(self) -> dict[str, Any]:
-        """JSON types only (σ as a number or a list of 4). The journal options (``management``,
-        ``eta``, ``Theta_relative``, ``budget_episodes``) appear only when they are not at their
-        defaults, so that a default run's identity and files keep their bytes."""
-        out = dataclasses.asdict(self)
-        for name in ("sigma", "mdp"):
-            if isinstance(out[name], tuple):
-                out[name] = list(out[name])
-        for name, default in _OPTION_DEFAULTS.items():
-            if out[name] == default:
-                del out[name]
-        return out
-
-    @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> ImprovementConfig:
-        if not isinstance(d, dict):
-            raise TypeError(f"an ImprovementConfig is read from a dict, got {type(d).__name__}")
-        names = {f.name for f in dataclasses.fields(cls)}
-        unknown = sorted(set(d) - names)
-        if unknown:
-            raise ValueError(
-                f"unknown ImprovementConfig parameters {unknown}; known: {sorted(names)}"
-            )
-        return cls(**d)
-
-
-#: Fields added with the journal options: left out of :meth:`ImprovementConfig.to_dict` at these
-#: values (the conference version).
-_OPTION_DEFAULTS = {
-    "management": "fig4",
-    "eta": None,
-    "Theta_relative": None,
-    "budget_episodes": None,
-    "delta_mask": True,
-    "value_update": "positive",
-    "unvisited_value": "zero",
-    "best_decay": 0.0,
-}
-_BUDGET_STEPS_DEFAULT = 6_000_000
 
 
 #: The named configurations of step 2 as changes to the defaults (JSON): a unit per name.
