@@ -306,6 +306,17 @@ class EpisodeBuffers:
                     f"EpisodeBuffers({steps})"
                 )
 
+    @classmethod
+    def for_episode(cls, buffers: EpisodeBuffers | None, steps: int) -> EpisodeBuffers:
+        """``buffers`` checked for an episode of ``steps`` steps (:meth:`check`; ``TypeError``
+        for another object), or new ones of this class when it is None."""
+        if buffers is None:
+            return cls(steps)
+        if not isinstance(buffers, cls):
+            raise TypeError(f"buffers must be None or an {cls.__name__}, got {buffers!r}")
+        buffers.check(steps)
+        return buffers
+
     def args(self):
         return (
             self.obs,
@@ -339,6 +350,23 @@ class EpisodeOutcome:
             setattr(self, name, v)
 
 
+def check_episode_normals(gusts, explore) -> tuple[np.ndarray, np.ndarray]:
+    """The random numbers of one learning episode, checked (:mod:`pisrl.validation`): the gust
+    normals ``gusts`` (n, 6) and Eq. 2's exploration normals ``explore`` (n, 4), one row per
+    step, 1 ≤ n ≤ 6000, each of magnitude at most :data:`~pisrl.sim.helicopter.MAX_NORMAL`."""
+    bound = helicopter.MAX_NORMAL
+    gusts = validation.array(
+        gusts, "gusts", (None, 6), bound=bound, what="standard normals, one row per step"
+    )
+    n = gusts.shape[0]
+    if not 1 <= n <= EPISODE_STEPS:
+        raise ValueError(f"gusts must have 1 to {EPISODE_STEPS} rows (one per step), got {n}")
+    explore = validation.array(
+        explore, "explore", (n, ACTION_SIZE), bound=bound, what="Eq. 2 normals, one row per step"
+    )
+    return gusts, explore
+
+
 def learning_episode(
     case_base: CaseBase,
     config: ImprovementConfig,
@@ -356,22 +384,9 @@ def learning_episode(
         raise TypeError(f"config must be an ImprovementConfig, got {type(config).__name__}")
     max_total_reward = validation.real(max_total_reward, "max_total_reward")
     episode = validation.integer(episode, "episode")
-    bound = helicopter.MAX_NORMAL
-    gusts = validation.array(
-        gusts, "gusts", (None, 6), bound=bound, what="standard normals, one row per step"
-    )
+    gusts, explore = check_episode_normals(gusts, explore)
     n = gusts.shape[0]
-    if not 1 <= n <= EPISODE_STEPS:
-        raise ValueError(f"gusts must have 1 to {EPISODE_STEPS} rows (one per step), got {n}")
-    explore = validation.array(
-        explore, "explore", (n, ACTION_SIZE), bound=bound, what="Eq. 2 normals, one row per step"
-    )
-    if buffers is None:
-        buffers = EpisodeBuffers(n)
-    elif not isinstance(buffers, EpisodeBuffers):
-        raise TypeError(f"buffers must be None or an EpisodeBuffers, got {buffers!r}")
-    else:
-        buffers.check(n)
+    buffers = EpisodeBuffers.for_episode(buffers, n)
     if wind is None:
         wind = helicopter.as_wind(config.mdp)
     else:

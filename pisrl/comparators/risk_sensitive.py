@@ -50,7 +50,6 @@ import numpy as np
 
 from pisrl import portable, validation
 from pisrl.algorithm import fig4_management as management
-from pisrl.algorithm import fig5_montecarlo as montecarlo
 from pisrl.algorithm.casebase import (
     CaseBase,
     append_case,
@@ -60,19 +59,11 @@ from pisrl.algorithm.casebase import (
     replace_case,
     settle_index,
 )
-from pisrl.experiments import step1, storage
+from pisrl.algorithm.config import ImprovementConfig
+from pisrl.algorithm.fig6_improvement import EpisodeBuffers, check_episode_normals
+from pisrl.experiments import procedures, step1, step2, storage
 from pisrl.sim import helicopter, mdps
-from pisrl.sim.helicopter import (
-    ACTION_SIZE,
-    EPISODE_STEPS,
-    MAX_ACTION,
-    OBS_SIZE,
-    STATE_SIZE,
-    control_step,
-    observe,
-    start_episode,
-    step_reward,
-)
+from pisrl.sim.helicopter import ACTION_SIZE, EPISODE_STEPS, MAX_ACTION, OBS_SIZE, STATE_SIZE
 from pisrl.sim.teacher import teacher_action
 
 SEED_CHILDREN = ("step1", "mc", "gusts", "explore")
@@ -99,21 +90,21 @@ class RiskConfig:
 
     xi: float = 0.0
     """ξ of the criterion ξ·ρ − V/κ (the journal: 0, 0.01, 0.4)."""
-    sigma: float = 9e-3
+    sigma: float = procedures.SIGMAS[3]
     """σ of the Gaussian exploration around the acting case's action, all four actions."""
-    theta: float = 0.3
+    theta: float = procedures.THETA
     """θ: a state nearer than θ to its nearest case is known (the journal's Eq. 5 value)."""
-    alpha: float = 0.1
+    alpha: float = ImprovementConfig.alpha
     """α, the TD step of V and ρ (PI-SRL's)."""
-    gamma: float = 1.0
+    gamma: float = ImprovementConfig.gamma
     """γ of V (the task is undiscounted); ρ is always undiscounted (Geibel & Wysotzki)."""
-    eta: int = 49_735
+    eta: int = procedures.ETA
     """η, the case base's maximum size (the journal's Eq. 6), least-frequently-used removal."""
     value_scale: float = BASELINE_RETURN
     """κ: V enters the criterion as V/κ (1: the literal ξ·ρ − V)."""
-    mc_episodes: int = 10
+    mc_episodes: int = ImprovementConfig.mc_episodes
     """Fig. 5 episodes that give the start's V (counted in the budget)."""
-    budget_episodes: int = 5000
+    budget_episodes: int = procedures.EPISODES
     """Learning episodes of a run after the Monte Carlo ones (the journal's 5 000, as D23)."""
     reach: float | None = None
     """In an unknown state the nearest case within ``reach`` acts (None: the nearest at any
@@ -139,6 +130,16 @@ class RiskConfig:
         integer(self, "budget_episodes", 1)
         object.__setattr__(self, "mdp", mdps.check_mdp(self.mdp, "RiskConfig.mdp"))
         validation.field_boolean(self, "full_altitude")
+
+    @property
+    def gamma_mc(self) -> float:
+        """The discount of the start's Monte Carlo returns (Fig. 5): γ, V's own."""
+        return self.gamma
+
+    @property
+    def unvisited_value(self) -> str:
+        """V of a case no Monte Carlo episode visited: 0, as PI-SRL's default (D32)."""
+        return "zero"
 
     def to_dict(self) -> dict:
         out = asdict(self)
@@ -214,7 +215,7 @@ def risk_episode(
     settle_index(data)
     state = np.zeros(STATE_SIZE)
     obs = np.zeros(OBS_SIZE)
-    start_episode(state, obs)
+    helicopter.start_episode(state, obs)
     action = np.zeros(ACTION_SIZE)
     held = np.zeros(ACTION_SIZE)
     have_held = False
@@ -251,11 +252,11 @@ def risk_episode(
             ep_state[k, i] = obs[i]
         for i in range(ACTION_SIZE):
             ep_action[k, i] = min(max(action[i], -MAX_ACTION), MAX_ACTION)
-        crashed = control_step(state, k, action, gusts[k], wind, full_altitude)
-        r = step_reward(state, k + 1, crashed)
+        crashed = helicopter.control_step(state, k, action, gusts[k], wind, full_altitude)
+        r = helicopter.step_reward(state, k + 1, crashed)
         ep_reward[k] = r
         total += r
-        observe(state, obs)
+        helicopter.observe(state, obs)
         if crashed:
             steps = k + 1
             break
@@ -295,17 +296,23 @@ def risk_episode(
     return steps, crashed, total, replaced, added, known, risk_sum
 
 
-class _Buffers:
-    def __init__(self, steps: int = EPISODE_STEPS):
-        self.state = np.zeros((steps, OBS_SIZE))
-        self.action = np.zeros((steps, ACTION_SIZE))
-        self.value = np.zeros(steps)
-        self.risk = np.zeros(steps)
-        self.reward = np.zeros(steps)
-        self.slot = np.zeros(steps, dtype=np.int64)
-        self.id = np.zeros(steps, dtype=np.int64)
+class RiskBuffers(EpisodeBuffers):
+    """The per-step records of :func:`risk_episode`: those of PI-SRL's Fig. 6
+    (:class:`~pisrl.algorithm.fig6_improvement.EpisodeBuffers`) and the risk ρ of each recorded
+    case."""
 
-    def args(self):
+    def __init__(self, steps: int = EPISODE_STEPS):
+        super().__init__(steps)
+        self.risk = np.zeros(steps)
+
+    def check(self, steps: int) -> None:
+        super().check(steps)
+        validation.array(self.risk, "buffers.risk", (len(self.risk),), out=True, finite=False)
+        if len(self.risk) < steps:
+            raise ValueError(f"buffers.risk holds {len(self.risk)} steps, the episode {steps}")
+
+    def risk_args(self):
+        """The records :func:`risk_episode` writes, in its order."""
         return (self.state, self.action, self.value, self.risk, self.reward, self.slot, self.id)
 
 
@@ -315,21 +322,17 @@ def episode(
     number: int,
     gusts: np.ndarray,
     explore: np.ndarray,
-    buffers: _Buffers | None = None,
+    buffers: RiskBuffers | None = None,
 ) -> dict:
     """One learning episode on ``cb`` (in place) with the given standard normals ``gusts``
-    (n, 6) and ``explore`` (n, 4), n ≤ 6000; returns the episode's row of the curve."""
+    (n, 6) and ``explore`` (n, 4), n ≤ 6000, checked as PI-SRL's
+    (:func:`~pisrl.algorithm.fig6_improvement.check_episode_normals`); returns the episode's row
+    of the curve."""
     if not isinstance(cb, RiskCaseBase):
         raise TypeError(f"cb must be a RiskCaseBase, got {type(cb).__name__}")
-    gusts = np.ascontiguousarray(gusts, dtype=np.float64)
-    explore = np.ascontiguousarray(explore, dtype=np.float64)
+    gusts, explore = check_episode_normals(gusts, explore)
     n = gusts.shape[0]
-    if gusts.shape != (n, 6) or explore.shape != (n, ACTION_SIZE) or not 1 <= n <= EPISODE_STEPS:
-        raise ValueError(
-            f"gusts must be (n, 6) and explore (n, 4), 1 <= n <= 6000; got {gusts.shape}, "
-            f"{explore.shape}"
-        )
-    buffers = _Buffers(n) if buffers is None else buffers
+    buffers = RiskBuffers.for_episode(buffers, n)
     cb.reserve(n + 1)
     steps, crashed, total, replaced, added, known, risk_sum = risk_episode(
         cb.case_base.data,
@@ -347,7 +350,7 @@ def episode(
         gusts,
         explore,
         config.full_altitude,
-        *buffers.args(),
+        *buffers.risk_args(),
     )
     return {
         "returns": float(total),
@@ -413,20 +416,10 @@ def run(
     else:
         base = initial_case_base.copy()
     base.track_uses = True
-    first = int(base.last_used.max()) + 1 if len(base) else 0
-    mc = montecarlo.monte_carlo_values(
-        base,
-        theta=config.theta,
-        episodes=config.mc_episodes,
-        rng=rngs["mc"],
-        wind=config.mdp,
-        gamma_mc=config.gamma,
-        first_episode=first,
-        full_altitude=config.full_altitude,
-    )
+    first, mc = step2.monte_carlo_start(base, rngs["mc"], config)  # as PI-SRL's step 2 starts
     cb = RiskCaseBase(base)
     curve = {k: [] for k in CURVE_FIELDS}
-    buffers = _Buffers()
+    buffers = RiskBuffers()
     crashes = int(mc.crashed.sum())
     number = first + config.mc_episodes
     learning = config.budget_episodes
@@ -475,17 +468,6 @@ def run(
 def compute(config: dict, seed: int, out_dir: Path, inputs: dict, progress) -> None:
     """The pipeline's unit: :func:`run` from a JSON config, from the ``case_base.npz`` of the one
     input (a step-1 unit) or from step 1 if none."""
-    if len(inputs) > 1:
-        raise ValueError(
-            f"a risk-sensitive unit reads at most one step-1 unit, got {sorted(inputs)}"
-        )
-    initial = None
-    for folder in inputs.values():
-        initial = CaseBase.load(Path(folder) / "case_base.npz")
-    run(
-        RiskConfig.from_dict(config),
-        seed,
-        Path(out_dir),
-        initial_case_base=initial,
-        progress=progress,
-    )
+    initial = step1.input_case_base(inputs, "risk-sensitive")
+    risk = RiskConfig.from_dict(config)
+    run(risk, seed, Path(out_dir), initial_case_base=initial, progress=progress)

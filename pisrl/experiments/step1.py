@@ -16,6 +16,7 @@ is what it was before the option existed.
 from __future__ import annotations
 
 import os
+from collections.abc import Mapping
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -259,6 +260,23 @@ def run(config: Step1Config, seed: int, out_dir: str | os.PathLike, *, progress=
     out = {**identity, "summary": summary}
     storage.atomic_write_json(result_path, out)
     return storage.read_json(result_path)
+
+
+def input_case_base(inputs: Mapping[str, os.PathLike], what: str) -> CaseBase | None:
+    """The case base a pipeline unit starts from: the ``case_base.npz`` of its one input unit (a
+    step-1 unit), or None for a unit without inputs (it runs step 1 itself, D17); a
+    ``ValueError`` naming the ``what`` unit for more than one input."""
+    if len(inputs) > 1:
+        raise ValueError(f"a {what} unit reads at most one step-1 unit, got {sorted(inputs)}")
+    for folder in inputs.values():
+        return CaseBase.load(Path(folder) / "case_base.npz")
+    return None
+
+
+def compute(config: dict, seed: int, out_dir: Path, inputs: dict, progress) -> None:
+    """The pipeline's unit (kinds ``step1`` and ``jair_step1``): :func:`run` from a JSON
+    config."""
+    run(Step1Config.from_dict(config), seed, out_dir, progress=progress)
 
 
 def load_run(out_dir: str | os.PathLike) -> dict:

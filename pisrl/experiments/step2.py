@@ -172,6 +172,30 @@ def _step1_case_base(config: ImprovementConfig, rng: np.random.Generator) -> Cas
     return step1.step1_case_base(rng, theta=config.theta, mdp=config.mdp)
 
 
+def monte_carlo_start(
+    case_base: CaseBase, rng: np.random.Generator, config
+) -> tuple[int, montecarlo.MonteCarloResult]:
+    """Fig. 5 as the first episodes of a learning run on ``case_base`` (its values set in
+    place): ``config.mc_episodes`` episodes at θ = ``config.theta`` on ``config.mdp``, numbered
+    after the case base's last episode (D12), their returns discounted by ``config.gamma_mc``
+    (D16), the unvisited cases' values by ``config.unvisited_value`` (D32). Returns (the first
+    episode's number, the Monte Carlo result). ``config`` is an :class:`ImprovementConfig` or a
+    learner's configuration with those fields (the risk-sensitive comparator's starts so)."""
+    first = int(case_base.last_used.max()) + 1 if len(case_base) else 0  # D12
+    mc = montecarlo.monte_carlo_values(
+        case_base,
+        theta=config.theta,
+        episodes=config.mc_episodes,
+        rng=rng,
+        wind=config.mdp,
+        gamma_mc=config.gamma_mc,
+        first_episode=first,
+        full_altitude=config.full_altitude,
+        unvisited=config.unvisited_value,
+    )
+    return first, mc
+
+
 def _write_checkpoint(out_dir, identity, cb, curve, counters, rngs, mc_arrays, wall):
     """A checkpoint: the case base and the curve under a generation number, then
     ``checkpoint.json`` naming them (its atomic replacement is the commit)."""
@@ -300,19 +324,7 @@ def run(
         cb.save(out_dir / INITIAL_CASE_BASE)  # step 2's start, for Figs. 9/11 and the eval
         initial = CaseBase.load(out_dir / INITIAL_CASE_BASE)
         initial_size = len(cb)
-        first = int(cb.last_used.max()) + 1 if len(cb) else 0  # D12
-        # Fig. 5: the Monte Carlo values, the start of step 2
-        mc = montecarlo.monte_carlo_values(
-            cb,
-            theta=config.theta,
-            episodes=config.mc_episodes,
-            rng=rngs["mc"],
-            wind=config.mdp,
-            gamma_mc=config.gamma_mc,
-            first_episode=first,
-            full_altitude=config.full_altitude,
-            unvisited=config.unvisited_value,
-        )
+        first, mc = monte_carlo_start(cb, rngs["mc"], config)  # Fig. 5, the start of step 2
         mc_arrays = {
             "mc_returns": mc.returns,
             "mc_crashed": mc.crashed,
@@ -411,18 +423,9 @@ def run(
 def compute(config: dict, seed: int, out_dir: Path, inputs: dict, progress) -> None:
     """The pipeline's unit (``pisrl.experiments.pipeline.Unit``): :func:`run` from a JSON config,
     starting from the ``case_base.npz`` of the one input (a step-1 unit), or from step 1 if none."""
-    if len(inputs) > 1:
-        raise ValueError(f"a step-2 unit reads at most one step-1 unit, got {sorted(inputs)}")
-    initial = None
-    for folder in inputs.values():
-        initial = CaseBase.load(Path(folder) / "case_base.npz")
-    run(
-        ImprovementConfig.from_dict(config),
-        seed,
-        Path(out_dir),
-        initial_case_base=initial,
-        progress=progress,
-    )
+    initial = step1.input_case_base(inputs, "step-2")
+    improvement = ImprovementConfig.from_dict(config)
+    run(improvement, seed, Path(out_dir), initial_case_base=initial, progress=progress)
 
 
 # ---------------------------------------------------------------------------------------------
