@@ -74,6 +74,9 @@ sample the same first generation and fly the same gusts episode for episode (com
 numbers); the fifth, ``seed_flights``, draws the gusts of the safety shield's teacher flights.
 Those flights (``seed_episodes`` × 6000 steps) are the analogue of PI-SRL's step 1, made before
 learning and not counted in the learning budget (they never crash; their steps are reported).
+
+Imports: the evolution package, the case base and the safety function, :mod:`pisrl.sim`,
+:mod:`pisrl.experiments.storage` (and the pipeline's units, to plan its own).
 """
 
 from __future__ import annotations
@@ -90,6 +93,7 @@ from pisrl import portable, validation
 from pisrl.algorithm import casebase as cbm
 from pisrl.algorithm.safety import known_case
 from pisrl.comparators import evolution as ev
+from pisrl.comparators.evolution.loop import Run, RunState, run_loop
 from pisrl.experiments import storage
 from pisrl.sim import helicopter
 from pisrl.sim.helicopter import (
@@ -444,7 +448,7 @@ class Shield:
 # A run
 # ---------------------------------------------------------------------------------------------
 @dataclass
-class _ShieldState(ev._RunState):
+class _ShieldState(RunState):
     """Evolution's run state plus the shield's per-episode log and counters."""
 
     seed_steps: int = 0
@@ -507,7 +511,7 @@ def _cases_name(episodes: int) -> str:
     return f"checkpoint-cases-{episodes}.npz"
 
 
-class _ShieldedRun(ev._Run):
+class _ShieldedRun(Run):
     """Evolution's run loop (:func:`pisrl.comparators.evolution.run_loop`) with every candidate
     flown under the shield, and the shield's log, summary and visited states."""
 
@@ -591,7 +595,7 @@ def run(config: ShieldConfig, seed: int, out_dir: Path, *, progress=None) -> ev.
     """
     if not isinstance(config, ShieldConfig):
         raise TypeError(f"config must be a ShieldConfig, got {type(config).__name__}")
-    return ev.run_loop(_ShieldedRun, config, seed, out_dir, progress)
+    return run_loop(_ShieldedRun, config, seed, out_dir, progress)
 
 
 def compute(config: dict, seed: int, out_dir: Path, inputs: dict, progress) -> None:
@@ -668,7 +672,7 @@ def plan_units(
             evo = f"evolution/teacher/{mdp}/seed-{r}"
             c = {"mdp": mdp, "start": "teacher", "eval_episodes": 100, "final_episodes": 100}
             c.update(over)
-            add("evolution", evo, "pisrl.experiments.replicate:compute_evolution", c, evo)
+            add("evolution", evo, "pisrl.comparators.evolution:compute", c, evo)
             c = ShieldConfig.from_dict({**VARIANTS["envelope"].to_dict(), "mdp": mdp, **over})
             add(
                 "shield",
@@ -683,7 +687,7 @@ def plan_units(
             c = {"mdp": mdp, "start": "teacher", "eval_episodes": 100, "final_episodes": 100}
             c.update(over)
             c["budget_steps"] = long_budget_steps
-            add("evolution", evo_long, "pisrl.experiments.replicate:compute_evolution", c, evo)
+            add("evolution", evo_long, "pisrl.comparators.evolution:compute", c, evo)
             c = {**VARIANTS["envelope"].to_dict(), "mdp": mdp, **over}
             c["budget_steps"] = long_budget_steps
             add(
