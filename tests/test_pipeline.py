@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pisrl.experiments import pipeline, storage
+from pisrl.experiments import cache, pipeline, storage
 from pisrl.experiments.pipeline import LocalExecutor, Plan, Unit, execute, unit_seed
 
 BASELINE = "pisrl.experiments.replicate:compute_baseline"
@@ -364,7 +364,7 @@ def test_a_resumed_unit_counts_the_time_of_its_interrupted_attempts(tmp_path, mo
     task = Plan(tiny_units(episodes=20, steps=40)[:1], tmp_path).task("baseline/2009-1")
     folder = Path(task["dir"])
     # an attempt that failed after spending time: its clock is saved
-    monkeypatch.setattr(pipeline, "PARTIAL_TIMING_INTERVAL_S", 0.0)
+    monkeypatch.setattr(cache, "PARTIAL_TIMING_INTERVAL_S", 0.0)  # where run_unit reads it
     failing = {**task, "config": {**task["config"], "steps": -1}}
     assert pipeline.run_unit(failing)["status"] == "failed"
     assert (folder / pipeline.PARTIAL_TIMING).is_file()

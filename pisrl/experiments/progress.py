@@ -1,7 +1,7 @@
 """Progress of a plan's units on stderr, for a person at a terminal or reading a log.
 
 Workers report ``(episode, last_return, crashes, steps_done, budget_steps)`` through their
-progress callback (:mod:`pisrl.experiments.pipeline` forwards it here, from any process, through
+progress callback (:mod:`pisrl.experiments.executors` forwards it here, from any process, through
 a queue). Two forms, chosen by whether the stream is a terminal:
 
 * **terminal**: one live line drawn by ``tqdm`` (a well-kept progress-bar library; it handles
@@ -17,16 +17,19 @@ a queue). Two forms, chosen by whether the stream is a terminal:
     [ 7/24] done step2/literal/seed-3 | 2 running | crashes so far 5 | 4 min 10 s | ETA 3 min 10 s
 
 The ETA is elapsed time × (work left / work done), with each unit's work its ``cost``
-(simulator steps) and a running unit's share from its ``steps_done / budget_steps``.
+(simulator steps) and a running unit's share from its ``steps_done / budget_steps``;
+:func:`format_duration` writes every duration the command line prints.
+
+Imports: the standard library (and ``tqdm`` at a terminal) only: a presentation module, never
+part of a unit's key.
 """
 
 from __future__ import annotations
 
+import math
 import sys
 import threading
 import time
-
-from pisrl.experiments.pipeline import format_duration
 
 #: Seconds between two lines of a log while units run (at most).
 HEARTBEAT_S = 30.0
@@ -186,3 +189,15 @@ class ProgressDisplay:
             with self._lock:
                 latest = f" | latest: {self._latest()}" if self.latest is not None else ""
                 self._write(f"{self._count()} running | {self._status()}{latest}")
+
+
+def format_duration(seconds: float) -> str:
+    """``"42 s"``, ``"3 min 05 s"``, ``"1 h 02 min"``."""
+    if not math.isfinite(seconds) or seconds < 0:
+        return "?"
+    s = int(round(seconds))
+    if s < 60:
+        return f"{s} s"
+    if s < 3600:
+        return f"{s // 60} min {s % 60:02d} s"
+    return f"{s // 3600} h {(s % 3600) // 60:02d} min"
