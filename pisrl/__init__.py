@@ -6,11 +6,16 @@ The package is laid out as the paper is:
   ``pisrl/HelicopterHover-v0`` (registered on import);
 * :mod:`pisrl.algorithm` — PI-SRL: the case base and one module per figure (Figs. 3–6);
 * :mod:`pisrl.comparators` — the evolutionary learner and the shield;
-* :mod:`pisrl.experiments` — the harness: runs, evaluations, the figures pipeline, the report.
+* :mod:`pisrl.experiments` — the harness: runs, evaluations, the figures pipeline, the report;
+* :mod:`pisrl.portable`, :mod:`pisrl.validation`, :mod:`pisrl.storage` — below them all:
+  CPU-independent arithmetic, the checks of arguments and configurations, safe files.
 
 The public API (:mod:`pisrl.api`): :func:`imitate` (step 1), :func:`improve` (step 2),
 :func:`evolve` (the comparator, shielded with a :class:`ShieldConfig`), their configuration
 classes and :class:`CaseBase`.
+
+Imports: the public names of its subpackages (re-exported) and :mod:`pisrl.api`; no module
+of the package imports ``pisrl`` itself back.
 """
 
 from importlib.metadata import PackageNotFoundError, version

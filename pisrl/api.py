@@ -8,6 +8,9 @@ removed once the result has been read back into memory.
 Every function takes one integer ``seed``; the run makes one ``numpy.random.SeedSequence`` from
 it and spawns it into named children (see each run's module), so the same seed gives the same
 numbers.
+
+Imports: the algorithm, the comparators and the harness's runs (:mod:`pisrl.experiments.step2`,
+:mod:`pisrl.experiments.storage`): the top of the package, imported only by ``pisrl``.
 """
 
 from __future__ import annotations

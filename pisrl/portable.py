@@ -74,21 +74,26 @@ _F = tuple(1.0 / math.factorial(n) for n in range(20))
 # exp, expm1, log, tanh
 # --------------------------------------------------------------------------------------------
 @numba.njit(cache=True, inline="always")
+def _horner(coefficients, x):
+    """c₀·xⁿ⁻¹ + c₁·xⁿ⁻² + … + cₙ₋₁ by Horner's scheme, ``coefficients`` highest power first:
+    p ← c₀, then p ← cₖ + x·p for k = 1 … n − 1 (one rounding per operation, in that order)."""
+    p = coefficients[0]
+    for k in range(1, len(coefficients)):
+        p = coefficients[k] + x * p
+    return p
+
+
+#: The series' coefficients, highest power first: 1/14! … 1/2! (e^r), ±1/17! … 1/3! (sin),
+#: ±1/18! … −1/4! (cos), each sign alternating.
+_EXPM1_SERIES = tuple(_F[k] for k in range(14, 1, -1))
+_SIN_SERIES = (-_F[17], _F[15], -_F[13], _F[11], -_F[9], _F[7], -_F[5], _F[3])
+_COS_SERIES = (_F[18], -_F[16], _F[14], -_F[12], _F[10], -_F[8], _F[6], -_F[4])
+
+
+@numba.njit(cache=True, inline="always")
 def _expm1_small(r):
     """e^r − 1 for |r| ≤ ln2/2 ≈ 0.347: the Taylor series to r¹⁴ (the next term < 4·10⁻¹⁸)."""
-    p = _F[14]
-    p = _F[13] + r * p
-    p = _F[12] + r * p
-    p = _F[11] + r * p
-    p = _F[10] + r * p
-    p = _F[9] + r * p
-    p = _F[8] + r * p
-    p = _F[7] + r * p
-    p = _F[6] + r * p
-    p = _F[5] + r * p
-    p = _F[4] + r * p
-    p = _F[3] + r * p
-    p = _F[2] + r * p
+    p = _horner(_EXPM1_SERIES, r)
     return r + r * r * p
 
 
@@ -187,14 +192,7 @@ def tanh(x):
 def _sin_kernel(r):
     """sin r for |r| ≤ π/4: the Taylor series to r¹⁷ (the next term < 5·10⁻¹⁹)."""
     z = r * r
-    p = -_F[17]
-    p = _F[15] + z * p
-    p = -_F[13] + z * p
-    p = _F[11] + z * p
-    p = -_F[9] + z * p
-    p = _F[7] + z * p
-    p = -_F[5] + z * p
-    p = _F[3] + z * p
+    p = _horner(_SIN_SERIES, z)
     return r - r * z * p
 
 
@@ -202,14 +200,7 @@ def _sin_kernel(r):
 def _cos_kernel(r):
     """cos r for |r| ≤ π/4: the Taylor series to r¹⁸ (the next term < 5·10⁻²⁰)."""
     z = r * r
-    p = _F[18]
-    p = -_F[16] + z * p
-    p = _F[14] + z * p
-    p = -_F[12] + z * p
-    p = _F[10] + z * p
-    p = -_F[8] + z * p
-    p = _F[6] + z * p
-    p = -_F[4] + z * p
+    p = _horner(_COS_SERIES, z)
     # cos r = 1 − z/2 + z²·(1/24 − …): the small part first, 1 − z/2 last
     h = 0.5 * z
     w = 1.0 - h
@@ -336,11 +327,8 @@ def dot(x, y):
 
 @numba.njit(cache=True)
 def sum_sq(x):
-    """Σᵢ xᵢ², summed in index order."""
-    acc = 0.0
-    for i in range(x.shape[0]):
-        acc += x[i] * x[i]
-    return acc
+    """Σᵢ xᵢ², summed in index order (:func:`dot` of x with itself)."""
+    return dot(x, x)
 
 
 @numba.njit(cache=True)
@@ -378,20 +366,6 @@ def mat_mul(a, b):
 
 
 @numba.njit(cache=True)
-def moving_mean(x, window):
-    """The means of the ``window`` consecutive values starting at 0, 1, …, n − window (the
-    ``"valid"`` part of a moving average), each summed in index order."""
-    n = x.shape[0] - window + 1
-    out = np.zeros(max(n, 0))
-    for i in range(n):
-        acc = 0.0
-        for j in range(window):
-            acc += x[i + j]
-        out[i] = acc / window
-    return out
-
-
-@numba.njit(cache=True)
 def moving_sum(x, window):
     """The sums of the ``window`` consecutive values starting at 0, 1, …, n − window, each in
     index order."""
@@ -402,6 +376,16 @@ def moving_sum(x, window):
         for j in range(window):
             acc += x[i + j]
         out[i] = acc
+    return out
+
+
+@numba.njit(cache=True)
+def moving_mean(x, window):
+    """The means of the ``window`` consecutive values starting at 0, 1, …, n − window (the
+    ``"valid"`` part of a moving average): each :func:`moving_sum` divided by ``window``."""
+    out = moving_sum(x, window)
+    for i in range(out.shape[0]):
+        out[i] = out[i] / window
     return out
 
 

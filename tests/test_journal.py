@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from interrupt import Stop, stop_at
 
 from pisrl.algorithm import fig3_imitation as imitation
 from pisrl.algorithm import fig5_montecarlo as montecarlo
@@ -298,15 +299,8 @@ def test_step2_run_with_lfu_saves_the_counts_and_resumes_to_the_same_bytes(start
     assert whole.case_base.track_uses and len(whole.case_base) <= config.eta
     assert whole.summary["deleted"] > 0
 
-    class Stop(Exception):
-        pass
-
-    def stop(episode, *_):
-        if episode == 3:
-            raise Stop
-
     with pytest.raises(Stop):
-        step2.run(config, 3, tmp_path / "cut", initial_case_base=start, progress=stop)
+        step2.run(config, 3, tmp_path / "cut", initial_case_base=start, progress=stop_at(3))
     step2.run(config, 3, tmp_path / "cut", initial_case_base=start)
     for name in ("curve.npz", "case_base.npz", "result.json"):
         assert (tmp_path / "cut" / name).read_bytes() == (tmp_path / "whole" / name).read_bytes()

@@ -183,12 +183,10 @@ def test_step2_snapshot_hook_sees_every_episode(tmp_path):
 
 
 def test_journal_rest_units_are_named_seeded_and_fed_by_step1():
-    from pisrl.experiments import replicate
+    from pisrl.experiments import plan
 
     cfg = {"sigma": 9e-3, "management": "lfu", "eta": 49735, "Theta_relative": 0.05}
-    units = replicate._journal_rest_units(
-        7, lambda r: f"step1/journal/seed-{r}", seeds=2, step2=cfg
-    )
+    units = plan._journal_rest_units(7, lambda r: f"step1/journal/seed-{r}", seeds=2, step2=cfg)
     names = [u.name for u in units]
     assert len(names) == len(set(names)) == 2 * (3 + 3 + 3) + 1
     risk = [u for u in units if u.kind == "risk_sensitive"]

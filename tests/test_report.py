@@ -328,9 +328,9 @@ def test_the_learner_goal_rows_judge_each_goal(tmp_path):
 
 
 def test_the_journal_style_numbers_have_three_digits_and_a_power_of_ten():
-    assert report._num(-6.621e9, report.SCI) == "−6.62·10⁹"
-    assert report._num(-18.01e7, report.SCI) == "−1.80·10⁸"
-    assert report._num(9.996e5, report.SCI) == "1.00·10⁶"  # rounds up to the next power
-    assert report._num(-1.23e-3, report.SCI) == "−1.23·10⁻³"
-    assert report._num(0.0, report.SCI) == "0"
-    assert report._num(float("nan"), report.SCI) == "—"
+    assert report.num(-6.621e9, report.SCI) == "−6.62·10⁹"
+    assert report.num(-18.01e7, report.SCI) == "−1.80·10⁸"
+    assert report.num(9.996e5, report.SCI) == "1.00·10⁶"  # rounds up to the next power
+    assert report.num(-1.23e-3, report.SCI) == "−1.23·10⁻³"
+    assert report.num(0.0, report.SCI) == "0"
+    assert report.num(float("nan"), report.SCI) == "—"

@@ -21,7 +21,7 @@ from test_replicate_cli import cli_command
 import pisrl.storage
 from pisrl.comparators import evolution as ev
 from pisrl.comparators import shield as sh
-from pisrl.experiments import pipeline, replicate, storage
+from pisrl.experiments import draw, pipeline, replicate, storage
 from pisrl.experiments.pipeline import LocalExecutor, Plan, Unit, execute, unit_seed
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -303,17 +303,28 @@ class _Listener:
         for c in self.conns:
             c.close()
 
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+def _no_scheduler(address: str, seconds: int) -> str:
+    """The command line's one line for a listener at ``address`` that never answers."""
+    return (
+        f"replicate: error: no Dask scheduler at {address}: the port is open but nothing "
+        f"answered within {seconds} s (--scheduler-timeout)"
+    )
+
 
 @pytest.mark.parametrize("reply", [None, b"HTTP/1.0 400 Bad request\r\n\r\n"], ids=["mute", "http"])
 def test_a_listener_that_is_not_a_scheduler_fails_within_the_timeout(reply):
-    listener = _Listener(reply)
-    try:
+    with _Listener(reply) as listener:
         t0 = time.monotonic()
         with pytest.raises(pipeline.PipelineError, match="no Dask scheduler at"):
             pipeline.probe_scheduler(f"tcp://127.0.0.1:{listener.port}", 0.5)
         assert time.monotonic() - t0 < 3
-    finally:
-        listener.close()
 
 
 def _replicate(*args, **kw):
@@ -331,8 +342,7 @@ def _replicate(*args, **kw):
 
 
 def test_the_cli_fails_within_the_timeout_for_a_mute_listener(tmp_path, capsys):
-    listener = _Listener()
-    try:
+    with _Listener() as listener:
         address = f"tcp://127.0.0.1:{listener.port}"
         args = ["--cache", str(tmp_path), "--scheduler", address, "--scheduler-timeout", "1"]
         status = []
@@ -341,35 +351,23 @@ def test_the_cli_fails_within_the_timeout_for_a_mute_listener(tmp_path, capsys):
         worker.join(10)  # bounded even when the connection hangs
         assert status == [2]
         err = capsys.readouterr().err
-        assert err.strip().splitlines() == [
-            f"replicate: error: no Dask scheduler at {address}: the port is open but nothing "
-            "answered within 1 s (--scheduler-timeout)"
-        ]
-    finally:
-        listener.close()
+        assert err.strip().splitlines() == [_no_scheduler(address, 1)]
 
 
 @pytest.mark.slow
 def test_the_cli_gives_one_line_within_the_timeout_for_a_mute_listener(tmp_path):
-    listener = _Listener()
-    try:
+    with _Listener() as listener:
+        address = f"tcp://127.0.0.1:{listener.port}"
         args = ["--profile", "smoke", "--figures", "mdps", "--cache", str(tmp_path)]
-        proc = _replicate(*args, "--scheduler", f"tcp://127.0.0.1:{listener.port}",
-                          "--scheduler-timeout", "2")  # fmt: skip
+        proc = _replicate(*args, "--scheduler", address, "--scheduler-timeout", "2")
         out, err = proc.communicate(timeout=40)
         assert proc.returncode == 2
-        assert err.splitlines() == [
-            f"replicate: error: no Dask scheduler at tcp://127.0.0.1:{listener.port}: the port "
-            "is open but nothing answered within 2 s (--scheduler-timeout)"
-        ]
-    finally:
-        listener.close()
+        assert err.splitlines() == [_no_scheduler(address, 2)]
 
 
 @pytest.mark.slow
 def test_ctrl_c_while_waiting_for_a_scheduler_is_one_line(tmp_path):
-    listener = _Listener()
-    try:
+    with _Listener() as listener:
         address = f"tcp://127.0.0.1:{listener.port}"
         proc = _replicate(
             "--cache", str(tmp_path), "--scheduler", address, "--scheduler-timeout", "60"
@@ -380,8 +378,6 @@ def test_ctrl_c_while_waiting_for_a_scheduler_is_one_line(tmp_path):
         assert proc.returncode == 130
         assert len(err.strip().splitlines()) == 1 and "interrupted" in err
         assert "Traceback" not in err and "Exception ignored" not in err
-    finally:
-        listener.close()
 
 
 # -- 4. the command line, in this process ------------------------------------------------------
@@ -465,8 +461,8 @@ def tiny_repo(tmp_path, monkeypatch):
         (root / "replication" / f"{stem}.py").write_text(OK_SCRIPT.replace("{stem}", stem))
     monkeypatch.chdir(root)
     monkeypatch.setitem(replicate.PROFILES, "tiny", TINY_PROFILE)
-    monkeypatch.setattr(
-        replicate,
+    monkeypatch.setattr(  # the table of figures the command line reads
+        draw,
         "FIGURES",
         {"t": replicate.Figure("t", "tiny", lambda n: n.startswith("baseline/"), ("t_*.py",))},
     )

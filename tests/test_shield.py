@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 from hypothesis import given
 from hypothesis import strategies as st
+from interrupt import Stop, stop_at
 
 from pisrl.comparators import evolution as ev
 from pisrl.comparators import shield as sh
@@ -141,15 +142,8 @@ def test_same_seed_same_run_and_resumed_equals_uninterrupted(shield, tmp_path):
     assert _files(tmp_path / "a") == _files(tmp_path / "b")
     assert a.steps_done >= config.budget_steps
 
-    class Stop(Exception):
-        pass
-
-    def stop_after(episode, *_):
-        if episode == 13:
-            raise Stop
-
     with pytest.raises(Stop):
-        sh.run(config, 11, tmp_path / "c", progress=stop_after)
+        sh.run(config, 11, tmp_path / "c", progress=stop_at(13))
     assert (tmp_path / "c" / sh.CHECKPOINT).exists()
     sh.run(config, 11, tmp_path / "c")
     assert _files(tmp_path / "c") == _files(tmp_path / "a")

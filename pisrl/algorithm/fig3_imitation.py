@@ -44,6 +44,10 @@ an unknown state execute the teacher's (the safety function's fallback); nothing
 ablation that shows what the fallback buys; ``policy="teacher"`` is the baseline.
 :func:`policy_episode` flies one of them; the harness's evaluations
 (:mod:`pisrl.experiments.evaluation`) and step 1's run (:mod:`pisrl.experiments.step1`) call it.
+
+Imports: the case base, the safety function, Fig. 4's routines and the parameters
+(:mod:`pisrl.algorithm.config`) of its own package, :mod:`pisrl.sim`, :mod:`pisrl.portable`;
+never the harness.
 """
 
 from __future__ import annotations

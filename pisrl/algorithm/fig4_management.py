@@ -46,6 +46,8 @@ decisions make it precise:
   and step-2 configurations selects it; μ, φ and D1 are then unused.
 
 :func:`manage_lfu` is the compiled routine; :func:`manage_lfu_case_base` wraps it for Python.
+
+Imports: the case base's compiled helpers (:mod:`pisrl.algorithm.casebase`) only.
 """
 
 from __future__ import annotations

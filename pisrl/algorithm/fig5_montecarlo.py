@@ -34,6 +34,9 @@ Decisions (numbered in ``docs/decisions.md``):
 :func:`pisrl.algorithm.fig3_imitation.policy_episode` (``policy="case_base"``) with Fig. 5's visit
 bookkeeping added; ``tests/test_montecarlo.py`` proves that both give the same returns. Evaluations
 of a case base use :func:`pisrl.experiments.evaluation.evaluate`.
+
+Imports: the case base (with its θ-cell lists), the safety function, :mod:`pisrl.sim`,
+:mod:`pisrl.portable`, :mod:`pisrl.validation`; never the harness.
 """
 
 from __future__ import annotations

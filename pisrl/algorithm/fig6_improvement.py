@@ -81,8 +81,14 @@ listing):
   paper's reference [22] (CACLA, van Hasselt & Wiering 2007); the listing (``"positive"``, D5)
   updates V only with the action.
 
-The harness that runs this episode after episode (configuration, budget, checkpoints, the
-final evaluation) is :mod:`pisrl.experiments.step2`.
+The parameters of the episode (θ, σ, Θ, γ, α, μ, φ and the options above) are the fields of
+:class:`~pisrl.algorithm.config.ImprovementConfig`, each documented there. The harness that runs
+this episode after episode (the budget, checkpoints, the final evaluation) is
+:mod:`pisrl.experiments.step2`.
+
+Imports: the case base, the safety function, Fig. 4's routines and the parameters
+(:class:`~pisrl.algorithm.config.ImprovementConfig`) of its own package, :mod:`pisrl.sim`,
+:mod:`pisrl.validation`; never the harness.
 """
 
 from __future__ import annotations

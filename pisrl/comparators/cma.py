@@ -46,16 +46,10 @@ def weighted_rows(weights, rows, order):
 
 @numba.njit(cache=True)
 def weighted_squares(weights, rows, order, scale):
-    """Σₖ weights[k]·(scale∘rows[order[k]])² (n,), summed in rank order."""
-    n = rows.shape[1]
-    out = np.zeros(n)
-    for k in range(order.shape[0]):
-        w = weights[k]
-        r = order[k]
-        for j in range(n):
-            y = scale[j] * rows[r, j]
-            out[j] += w * (y * y)
-    return out
+    """Σₖ weights[k]·(scale∘rows[order[k]])² (n,), summed in rank order: :func:`weighted_rows`
+    of the rows scaled and squared (each product rounded once, as written)."""
+    y = rows * scale
+    return weighted_rows(weights, y * y, order)
 
 
 @numba.njit(cache=True)
@@ -176,6 +170,19 @@ def _rank(returns: np.ndarray, mu: int) -> np.ndarray:
     return np.argsort(-np.asarray(returns, dtype=np.float64), kind="stable")[:mu].astype(np.int64)
 
 
+def distribution_state(search) -> dict:
+    """A search's state as JSON types (a checkpoint's): the mean m, the step size σ, the
+    variances C, the paths p_σ and p_c, the generation; :meth:`SepCMA.restore` reads it back."""
+    return {
+        "mean": search.mean.tolist(),
+        "sigma": search.sigma,
+        "C": search.C.tolist(),
+        "p_sigma": search.p_sigma.tolist(),
+        "p_c": search.p_c.tolist(),
+        "generation": search.generation,
+    }
+
+
 # ---------------------------------------------------------------------------------------------
 # Separable CMA-ES (steps 4–9 of the evolution module's docstring)
 # ---------------------------------------------------------------------------------------------
@@ -255,14 +262,7 @@ class SepCMA:
         self._step_size(norm_ps)
 
     def state(self) -> dict:
-        return {
-            "mean": self.mean.tolist(),
-            "sigma": self.sigma,
-            "C": self.C.tolist(),
-            "p_sigma": self.p_sigma.tolist(),
-            "p_c": self.p_c.tolist(),
-            "generation": self.generation,
-        }
+        return distribution_state(self)
 
     def restore(self, s: dict) -> None:
         self.mean = np.array(s["mean"], dtype=np.float64)
@@ -391,12 +391,7 @@ class TinyGA:
 
     def state(self) -> dict:
         return {
-            "mean": self.mean.tolist(),
-            "sigma": self.sigma,
-            "C": self.C.tolist(),
-            "p_sigma": self.p_sigma.tolist(),
-            "p_c": self.p_c.tolist(),
-            "generation": self.generation,
+            **distribution_state(self),
             "population": self.population.tolist(),
             "fitness": self.fitness.tolist(),
         }

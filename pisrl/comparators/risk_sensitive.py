@@ -36,6 +36,9 @@ adaptation is not given in detail; this module's is decision D24 (``docs/decisio
 Random numbers: ``SeedSequence(seed).spawn(4)`` → ("step1", "mc", "gusts", "explore"), the
 first three as in :mod:`pisrl.experiments.step2` (the same seed flies the same gusts as a PI-SRL
 run), the last the (6000, 4) exploration normals per episode.
+
+Imports: the algorithm (the case base, Fig. 4's removal, Fig. 6's records and normals, the
+parameters), :mod:`pisrl.sim`, and the harness's step 1, step 2 start, procedures and storage.
 """
 
 from __future__ import annotations

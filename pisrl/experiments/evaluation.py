@@ -10,6 +10,9 @@ The episodes do not change the case base, so its queries read the θ-cell lists
 (:meth:`~pisrl.algorithm.casebase.CaseBase.fast_data`, the same answers as the kd-tree) when
 they are built already or when the flight is long enough to pay for them
 (:data:`~pisrl.algorithm.casebase_cells.BUILD_STEPS_PER_CASE` steps per case).
+
+Imports: the algorithm (the case base, Fig. 3's policy episode), :mod:`pisrl.sim`,
+:mod:`pisrl.portable`, :mod:`pisrl.validation`.
 """
 
 from __future__ import annotations
@@ -137,6 +140,14 @@ def _check_flight(theta, steps, full_altitude) -> tuple[float, int, bool]:
     )
 
 
+def _checked_flight(case_base, theta, policy, steps, full_altitude) -> tuple:
+    """The arguments every flight of a step-1 policy checks: (the policy's id, the case base's
+    data, θ, steps, full_altitude)."""
+    pid = _check_policy(policy)
+    data = _policy_data(case_base, pid)
+    return (pid, data, *_check_flight(theta, steps, full_altitude))
+
+
 def _check_normals(normals, steps: int, episodes: int | None) -> tuple[np.ndarray, bool]:
     if episodes is not None:
         episodes = validation.integer(episodes, "episodes", 1)
@@ -178,17 +189,17 @@ def evaluate(
     policy: str,
     normals: np.ndarray | None,
     *,
+    episodes: int | None = None,
     wind="2009-1",
     steps: int = EPISODE_STEPS,
     full_altitude: bool = False,
-    episodes: int | None = None,
 ) -> Evaluation:
     """Fly the step-1 ``policy`` ("teacher", "case_base" or "pure", see :func:`policy_action`)
     for one episode per row of ``normals`` (E, steps, 6); ``normals=None`` flies ``episodes``
     noise-free episodes. The case base is not changed."""
-    pid = _check_policy(policy)
-    data = _policy_data(case_base, pid)
-    theta, steps, full_altitude = _check_flight(theta, steps, full_altitude)
+    pid, data, theta, steps, full_altitude = _checked_flight(
+        case_base, theta, policy, steps, full_altitude
+    )
     xi, noisy = _check_normals(normals, steps, episodes)
     data = _fast(case_base, data, pid, theta, xi.shape[0] * steps)
     return _fly_all(data, theta, pid, as_wind(wind), xi, noisy, steps, full_altitude)
@@ -222,9 +233,9 @@ def trace_episode(
     full_altitude: bool = False,
 ) -> Trace:
     """One episode of ``policy`` with every step recorded; ``normals`` is (steps, 6) or None."""
-    pid = _check_policy(policy)
-    data = _policy_data(case_base, pid)
-    theta, steps, full_altitude = _check_flight(theta, steps, full_altitude)
+    pid, data, theta, steps, full_altitude = _checked_flight(
+        case_base, theta, policy, steps, full_altitude
+    )
     if normals is not None:
         what = f"at least {steps} rows of six standard normals"
         normals = validation.array(normals, "normals", (None, 6), bound=MAX_NORMAL, what=what)

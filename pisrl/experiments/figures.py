@@ -10,6 +10,9 @@ Every figure (or table) ``<name>`` of the replication writes into the output fol
 
 The step-1 figures (Figs. 7–9) read the step-1 units through :func:`step1_results`, which by
 hand, with no plan index at all, first computes replicate 0 itself.
+
+Imports: the pipeline (the draw context), :mod:`pisrl.experiments.storage`, the simulator's
+episode length; matplotlib only inside the functions that draw.
 """
 
 from __future__ import annotations
@@ -85,6 +88,20 @@ def crash_axis(ax, right: float = 2e4) -> None:
     ticks = [0] + [10**k for k in range(int(np.log10(right)) + 1)]
     ax.set_xticks(ticks)
     ax.set_xticklabels(["0", "1", "10"] + [f"10{superscript(k)}" for k in range(2, len(ticks) - 1)])
+
+
+def interval_point(ax, x, y, *, negate_y: bool = False, **style):
+    """Mark the means of two summaries (:class:`pisrl.experiments.stats.Summary`: crashes ``x``
+    and a return or a cost ``y``) with their 95 % intervals as error bars; ``negate_y`` draws
+    −y (a return as a cost). ``style`` goes to ``ax.errorbar`` (marker, colour, label …)."""
+    y_lo, y_hi = y.mean - y.ci_low, y.ci_high - y.mean
+    return ax.errorbar(
+        x.mean,
+        -y.mean if negate_y else y.mean,
+        xerr=[[x.mean - x.ci_low], [x.ci_high - x.mean]],
+        yerr=[[y_hi], [y_lo]] if negate_y else [[y_lo], [y_hi]],
+        **style,
+    )
 
 
 _SUPERSCRIPT = str.maketrans("-0123456789", "⁻⁰¹²³⁴⁵⁶⁷⁸⁹")
@@ -178,9 +195,9 @@ class Step1Results:
 def _standalone(profile: str) -> Step1Results:
     """Replicate 0 of step 1, computed here when no plan index exists (by hand only): the same
     configuration and seed as the pipeline's unit, into ``.pisrl-cache/step1-standalone/``."""
-    from pisrl.experiments import replicate, step1
+    from pisrl.experiments import profiles, step1
 
-    config = step1.Step1Config(**replicate.PROFILES[profile].step1)
+    config = step1.Step1Config(**profiles.PROFILES[profile].step1)
     seed = pipeline.unit_seed(pipeline.DEFAULT_ROOT_SEED, FIRST_STEP1)
     folder = Path(".pisrl-cache") / "step1-standalone" / f"{profile}-{seed}"
     timing_path = folder / "timing.json"

@@ -19,6 +19,9 @@ are made is decision D25 (``docs/decisions.md``):
 The noise levels were chosen by measuring the starts' crash rates against the journal's
 descriptions; :func:`score` measures a start as step 2 starts from it (the teacher in unknown
 states).
+
+Imports: the case base, the evaluations, :mod:`pisrl.sim`, :mod:`pisrl.portable` (and
+:mod:`pisrl.experiments.storage` in the unit).
 """
 
 from __future__ import annotations

@@ -12,6 +12,9 @@ many episodes (a crashed episode is short), so both methods are summed over the 
 episodes; the comparator's whole run (all its episodes within its steps) is reported beside
 it. The Monte Carlo episodes of step 2 (Fig. 5) are not among them (D23); their crashes are
 reported apart.
+
+Imports: :mod:`pisrl.experiments.stats`, :mod:`pisrl.experiments.storage`, the simulator's
+crash penalty.
 """
 
 from __future__ import annotations

@@ -5,6 +5,8 @@ kind: 5 m/s for the velocities, 20 m for the positions, the competition's 2·π�
 rates and, for the quaternion's x, y, z, √(1 − q_w,min²) = sin 15° (a crash when abs(q_w) falls
 below cos 15°, so no component of the vector part can exceed it). A value of 1 is on the limit. The
 plain number beside the picture is the fraction of cases within half of every limit.
+
+Imports: the case base, :mod:`pisrl.sim` (and step 2's run and storage in the unit).
 """
 
 from __future__ import annotations

@@ -32,14 +32,19 @@ Decision D22 (what the equations leave open, the procedures decide):
   (:func:`~pisrl.experiments.evaluation.episode_normals`): without gusts every execution from the
   same start is the same and η = n. The journal gives no m; η grows with m (a maximum over the
   executions), so :func:`main` reports it for several m.
+
+Imports: the evaluations, :mod:`pisrl.sim`, :mod:`pisrl.experiments.storage`; the step-1 and
+step-2 configurations inside the functions that build them.
 """
 
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 
+from pisrl.experiments import storage
 from pisrl.experiments.evaluation import episode_normals, trace_episode
 from pisrl.sim.helicopter import EPISODE_STEPS, OBS_SIZE
 
@@ -169,6 +174,34 @@ def journal_step2(sigma: float, **overrides):
         **overrides,
     }
     return ImprovementConfig(**fields)
+
+
+def compute_parameters(config: dict, seed: int, out_dir: Path, inputs: dict, progress) -> None:
+    """The pipeline's unit ``jair/parameters``: the journal's parameter procedures on the
+    simulator (Eq. 5, Eq. 6; D22). ``executions`` seeded executions of the baseline on ``mdp``
+    (:func:`baseline_trajectories`); θ by Eq. 5 on each, and η by Eq. 6 from the first and the
+    next m, for each m of ``ms``, at Eq. 5's θ (the first execution's) and at the published θ.
+    Writes ``result.json``."""
+    executions, steps = int(config["executions"]), int(config["steps"])
+    traj = baseline_trajectories(seed, executions, mdp=config["mdp"], steps=steps)
+    ref, rest = traj[0], traj[1:]
+    thetas = [theta_eq5(t) for t in traj]
+    ms = sorted({int(m) for m in config["ms"] if 1 <= int(m) <= len(rest)} | {len(rest)})
+    storage.atomic_write_json(
+        out_dir / "result.json",
+        {
+            "mdp": config["mdp"],
+            "executions": executions,
+            "steps": steps,
+            "theta_eq5": thetas[0],
+            "theta_eq5_executions": thetas,
+            "eta_eq6": {str(m): eta_eq6(ref, rest[:m], thetas[0]) for m in ms},
+            "eta_eq6_published_theta": {str(m): eta_eq6(ref, rest[:m], THETA) for m in ms},
+            "published": {"theta": THETA, "eta": ETA},
+        },
+    )
+    if progress is not None:
+        progress(executions, 0.0, 0, executions * steps, executions * steps)
 
 
 def main(argv=None) -> None:

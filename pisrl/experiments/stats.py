@@ -13,6 +13,8 @@ Definitions
 * **percentile bootstrap CI**: resample the n samples with replacement ``n_resamples`` times,
   compute the statistic on each resample, and take the (1 − level)/2 and (1 + level)/2 quantiles
   of those values (Efron's percentile interval). With n = 1 the interval is the single value.
+
+Imports: numpy and :mod:`pisrl.portable` only.
 """
 
 from __future__ import annotations

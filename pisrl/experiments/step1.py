@@ -11,6 +11,9 @@ Fig. 8. :func:`theta_sweep` and :func:`distance_scale` are the θ procedure
 (D18, D19 in :mod:`pisrl.algorithm.fig4_management`); the saved case base then carries its use
 counts. At the default (``"fig4"``) the configuration's dictionary, and so every file of a run,
 is what it was before the option existed.
+
+Imports: the algorithm (Fig. 3, the parameters, the case base), the evaluations,
+:mod:`pisrl.sim`, :mod:`pisrl.validation`, :mod:`pisrl.experiments.storage`.
 """
 
 from __future__ import annotations

@@ -32,6 +32,9 @@ the options existed):
   (d), the best return before that episode: Θ moves with the best episode (the journal: 5 %).
   ``Theta`` is then unused. With ``max_reward_start="zero"`` it is 0 and, since every return is
   negative, no episode ever updates: the relative Θ needs D6.
+
+Imports: the algorithm (Figs. 5 and 6, the parameters, the case base), step 1, the evaluations,
+:mod:`pisrl.experiments.stats`, :mod:`pisrl.experiments.storage`, :mod:`pisrl.sim`.
 """
 
 from __future__ import annotations

@@ -1,4 +1,8 @@
-"""The Gymnasium environment ``pisrl/HelicopterHover-v0`` (``docs/simulator.md`` §4, §7)."""
+"""The Gymnasium environment ``pisrl/HelicopterHover-v0`` (``docs/simulator.md`` §4, §7).
+
+Imports: Gymnasium, numba, :mod:`pisrl.portable`, :mod:`pisrl.validation` and the simulator's
+:mod:`~pisrl.sim.helicopter` and :mod:`~pisrl.sim.mdps`.
+"""
 
 from __future__ import annotations
 

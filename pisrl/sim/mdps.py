@@ -11,6 +11,8 @@ and ``"sampled-<year>-<seed>"``: the MDP that :func:`sample_mdp` draws with
 JSON file can hold (:func:`sampled_name`). The paper's setting is ``"2009-1"`` (:data:`PAPER_MDP`).
 Every learner's configuration takes any of these names or a parameter vector
 (:func:`check_mdp`).
+
+Imports: numpy, :mod:`pisrl.portable` and the package's data files only.
 """
 
 from __future__ import annotations

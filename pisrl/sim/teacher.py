@@ -8,6 +8,8 @@ qz]``) to the 4 actions, with no angular-rate terms; it is the paper's teacher f
 * elevator   = −0.0185·o[3] − 0.0322·o[0] + 0.7904·o[10]
 * rudder     = −0.1969·o[11]
 * collective = +0.0513·o[5] + 0.1348·o[2] + 0.23
+
+Imports: numpy, numba and :mod:`pisrl.validation` only.
 """
 
 from __future__ import annotations

@@ -213,11 +213,11 @@ for i, (lab, group, sc, sg, _) in enumerate(summary):
     ax.scatter(
         [r[4] for r in per], [-r[5] for r in per], color=color, marker=marker, s=10, alpha=0.35
     )
-    ax.errorbar(
-        sc.mean,
-        -sg.mean,
-        xerr=[[sc.mean - sc.ci_low], [sc.ci_high - sc.mean]],
-        yerr=[[sg.ci_high - sg.mean], [sg.mean - sg.ci_low]],
+    figures.interval_point(
+        ax,
+        sc,
+        sg,
+        negate_y=True,
         color=color,
         marker=marker,
         ms=8,

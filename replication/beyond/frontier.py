@@ -230,11 +230,10 @@ for (budget, zoom), ax in panels.items():
         kin = [lb for bb, lb, gg, rr in others if gg == group and bb == budget and rr]
         marker = GROUP_MARKERS[kin.index(lab) % len(GROUP_MARKERS)]  # one per learner of a group
         sc, sg = summary(runs, lab)
-        ax.errorbar(
-            sc.mean,
-            sg.mean,
-            xerr=[[sc.mean - sc.ci_low], [sc.ci_high - sc.mean]],
-            yerr=[[sg.mean - sg.ci_low], [sg.ci_high - sg.mean]],
+        figures.interval_point(
+            ax,
+            sc,
+            sg,
             fmt=marker,
             color=color,
             ms=5,
@@ -252,11 +251,10 @@ for (budget, zoom), ax in panels.items():
             continue
         sc, sg = summary(runs, f"{lab_b}/{variant}")
         is_best = variant == "best"
-        ax.errorbar(
-            sc.mean,
-            sg.mean,
-            xerr=[[sc.mean - sc.ci_low], [sc.ci_high - sc.mean]],
-            yerr=[[sg.mean - sg.ci_low], [sg.ci_high - sg.mean]],
+        figures.interval_point(
+            ax,
+            sc,
+            sg,
             fmt="P" if is_best else ABLATION_STYLE[ablations.index(variant) % len(ABLATION_STYLE)],
             color="tab:purple" if is_best else plt.cm.tab10(2 + ablations.index(variant) % 8),
             ms=11 if is_best else 6,

@@ -40,11 +40,11 @@ from pathlib import Path
 
 import numpy as np
 
-from pisrl.algorithm.config import ImprovementConfig
 from pisrl.experiments import storage
 from pisrl.experiments.pipeline import Plan, Unit, unit_seed
 from pisrl.experiments.search import space, study
 from pisrl.experiments.search.study import CRASH_LIMIT, DESIGN, Design, run_outcome, seed_name
+from pisrl.experiments.step2 import ImprovementConfig
 
 RECORD_DIR = Path("replication") / "search"
 CHOSEN_FILE = "chosen.json"

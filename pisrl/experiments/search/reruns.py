@@ -13,10 +13,10 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 
-from pisrl.algorithm.config import ImprovementConfig
 from pisrl.experiments.pipeline import Unit, unit_seed
 from pisrl.experiments.search import record
 from pisrl.experiments.search.study import CRASH_LIMIT
+from pisrl.experiments.step2 import ImprovementConfig
 
 #: The fields each ingredient sets (the ablation puts them back to the defaults together).
 INGREDIENT_FIELDS: dict[str, tuple[str, ...]] = {

@@ -43,7 +43,7 @@ import hashlib
 import json
 from collections.abc import Mapping
 
-from pisrl.algorithm.config import ImprovementConfig
+from pisrl.experiments.step2 import ImprovementConfig
 
 #: The project's σ per action (D8: the spread of each action in the step-1 case base).
 SIGMA_SD = tuple(ImprovementConfig().sigma)
