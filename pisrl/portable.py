@@ -337,10 +337,7 @@ def dot(x, y):
 @numba.njit(cache=True)
 def sum_sq(x):
     """Σᵢ xᵢ², summed in index order."""
-    acc = 0.0
-    for i in range(x.shape[0]):
-        acc += x[i] * x[i]
-    return acc
+    return dot(x, x)
 
 
 @numba.njit(cache=True)
@@ -380,15 +377,8 @@ def mat_mul(a, b):
 @numba.njit(cache=True)
 def moving_mean(x, window):
     """The means of the ``window`` consecutive values starting at 0, 1, …, n − window (the
-    ``"valid"`` part of a moving average), each summed in index order."""
-    n = x.shape[0] - window + 1
-    out = np.zeros(max(n, 0))
-    for i in range(n):
-        acc = 0.0
-        for j in range(window):
-            acc += x[i + j]
-        out[i] = acc / window
-    return out
+    ``"valid"`` part of a moving average): :func:`moving_sum` over ``window``."""
+    return moving_sum(x, window) / window
 
 
 @numba.njit(cache=True)

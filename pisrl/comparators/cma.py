@@ -171,6 +171,18 @@ def jacobi_eigh(a, max_sweeps=100):
     return values, vectors
 
 
+def _state(es) -> dict:
+    """The JSON state every strategy saves: its distribution and paths, its generation."""
+    return {
+        "mean": es.mean.tolist(),
+        "sigma": es.sigma,
+        "C": es.C.tolist(),
+        "p_sigma": es.p_sigma.tolist(),
+        "p_c": es.p_c.tolist(),
+        "generation": es.generation,
+    }
+
+
 def _rank(returns: np.ndarray, mu: int) -> np.ndarray:
     """The indices of the μ highest returns, best first (ties: the earlier candidate)."""
     return np.argsort(-np.asarray(returns, dtype=np.float64), kind="stable")[:mu].astype(np.int64)
@@ -255,14 +267,7 @@ class SepCMA:
         self._step_size(norm_ps)
 
     def state(self) -> dict:
-        return {
-            "mean": self.mean.tolist(),
-            "sigma": self.sigma,
-            "C": self.C.tolist(),
-            "p_sigma": self.p_sigma.tolist(),
-            "p_c": self.p_c.tolist(),
-            "generation": self.generation,
-        }
+        return _state(self)
 
     def restore(self, s: dict) -> None:
         self.mean = np.array(s["mean"], dtype=np.float64)
@@ -391,12 +396,7 @@ class TinyGA:
 
     def state(self) -> dict:
         return {
-            "mean": self.mean.tolist(),
-            "sigma": self.sigma,
-            "C": self.C.tolist(),
-            "p_sigma": self.p_sigma.tolist(),
-            "p_c": self.p_c.tolist(),
-            "generation": self.generation,
+            **_state(self),
             "population": self.population.tolist(),
             "fitness": self.fitness.tolist(),
         }
