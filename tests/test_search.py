@@ -187,6 +187,8 @@ def test_the_toy_search_records_its_trials_its_importances_and_a_choice_per_budg
     assert rows[0].split(",")[:6] == ["number", "state", "anchor", "retry_of", "config_id", "cost"]
     anchors = [r.split(",")[2] for r in rows[1:]]
     assert anchors[: len(space.ANCHORS)] == list(space.ANCHORS)  # the anchors come first
+    ids = [r.split(",")[4] for r in rows[1:]]
+    assert len(set(ids)) == len(ids)  # the two workers' samplers propose different points
     imp = (toy_search / "a" / "importances.csv").read_text().splitlines()
     assert imp[0].startswith("parameter,") and len(imp) > 5
     chosen = search.read_chosen(toy_search / "a" / search.CHOSEN_FILE)

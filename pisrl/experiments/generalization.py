@@ -14,8 +14,11 @@ The competition scored an agent on MDPs drawn from a distribution of winds
 * **Learning on sampled MDPs** (``generalized/learn/<learner>/<mdp>/seed-<r>``): PI-SRL (the
   frontier search's 6 000 000-step choice), the comparator from the teacher and the shielded
   learner, each from scratch on the first :data:`LEARN_MDPS` of those MDPs, :data:`LEARN_SEEDS`
-  seeds each, at the profile's budget: ordinary step-2, evolution and shield units whose
-  configuration names a sampled MDP.
+  seeds each: ordinary step-2, evolution and shield units with the configuration of the same
+  learner's unit on MDP 1 but a sampled MDP (the three learners of one MDP and replicate fly the
+  same gusts).
+
+:func:`plan_units` adds both to a profile's plan.
 
 :func:`compute_transfer` is the transfer unit; :func:`summarize_transfer` reduces a group of them
 to the numbers of the table (crashed episodes, the MDPs with any crash, the cost over the
@@ -37,6 +40,7 @@ from pisrl.algorithm.casebase import CaseBase
 from pisrl.comparators import evolution as ev
 from pisrl.comparators import shield as sh
 from pisrl.experiments import evaluation, stats, storage
+from pisrl.experiments.pipeline import Unit, unit_seed
 from pisrl.sim import helicopter, mdps
 from pisrl.sim.helicopter import EPISODE_STEPS
 
@@ -150,6 +154,79 @@ def compute_transfer(config: dict, seed: int, out_dir: Path, inputs: dict, progr
             "mean_return": float(returns.mean()),
         },
     )
+
+
+#: transfer label → (the artefact, the name pattern of its source units: ``{r}`` the replicate)
+SOURCES = {
+    "pisrl-literal": ("case_base", "step2/literal/seed-{r}"),
+    "pisrl-variant": ("case_base", "step2/variant/seed-{r}"),
+    "pisrl-best-6M": ("case_base", "pisrl_best/6M/best/seed-{r}"),
+    "pisrl-best-30M": ("case_base", "pisrl_best/30M/best/seed-{r}"),
+    "evolution-teacher": ("controller", "evolution/teacher/seed-{r}"),
+    "evolution-random": ("controller", "evolution/random/seed-{r}"),
+    "shield-alone": ("controller", "shield/envelope/seed-{r}"),
+    "shield": ("shielded", "shield/envelope/seed-{r}"),
+}
+#: learner → its unit on MDP 1, whose kind, compute and configuration it flies elsewhere
+LEARNERS = {
+    "pisrl": "pisrl_best/6M/best/seed-0",
+    "evolution": "evolution/teacher/seed-0",
+    "shield": "shield/envelope/seed-0",
+}
+
+
+def plan_units(
+    planned: Sequence[Unit],
+    root_seed: int,
+    *,
+    transfer_mdps: int = TRANSFER_MDPS,
+    transfer_episodes: int = TRANSFER_EPISODES,
+    learn_mdps: int = LEARN_MDPS,
+    learn_seeds: int = LEARN_SEEDS,
+) -> list[Unit]:
+    """The generalized task's units over a plan's ``planned`` units: a transfer unit for the
+    teacher and for every source unit of :data:`SOURCES` (and of the journal's risk levels,
+    ``jair/pisrl-sigma-*``) the plan holds, and the learning units of :data:`LEARNERS` whose MDP-1
+    unit it holds, each the same configuration on a sampled MDP."""
+    if transfer_mdps < 1:
+        return []
+    by_name = {u.name: u for u in planned}
+    names = sampled_mdps(transfer_mdps)
+    config = {"mdps": names, "episodes": transfer_episodes}
+    cost = float(transfer_mdps * transfer_episodes * EPISODE_STEPS)
+    gust_seed = unit_seed(root_seed, GUST_SEED_NAME)
+    units = [
+        Unit("transfer", "generalized/transfer/teacher", "pisrl.experiments.generalization:"
+             "compute_transfer", {"artefact": "teacher", **config}, gust_seed, (), cost)
+    ]  # fmt: skip
+    sources = dict(SOURCES)
+    for u in planned:
+        parts = u.name.split("/")
+        if len(parts) == 3 and parts[0] == "jair" and parts[1].startswith("pisrl-sigma-"):
+            sources[f"journal-{parts[1]}"] = ("case_base", f"jair/{parts[1]}/seed-{{r}}")
+    for label, (artefact, pattern) in sources.items():
+        r = 0
+        while pattern.format(r=r) in by_name:
+            source = pattern.format(r=r)
+            units.append(
+                Unit("transfer", f"generalized/transfer/{label}/seed-{r}",
+                     "pisrl.experiments.generalization:compute_transfer",
+                     {"artefact": artefact, "source": source, **config}, gust_seed, (source,),
+                     cost)
+            )  # fmt: skip
+            r += 1
+    for learner, reference in LEARNERS.items():
+        if reference not in by_name:
+            continue
+        ref = by_name[reference]
+        for mdp in names[:learn_mdps]:
+            for r in range(learn_seeds):
+                units.append(
+                    Unit(ref.kind, f"generalized/learn/{learner}/{mdp}/seed-{r}", ref.compute,
+                         {**ref.config, "mdp": mdp},
+                         unit_seed(root_seed, f"generalized/learn/{mdp}/seed-{r}"), (), ref.cost)
+                )  # fmt: skip
+    return units
 
 
 def load_transfer(folder: Path) -> dict[str, np.ndarray]:

@@ -846,8 +846,8 @@ def _main_search(opts: Options) -> int:
                 task = {"cache": str(opts.cache), "root_seed": opts.root_seed,
                         "design_name": design.name}  # fmt: skip
                 futures = [
-                    executor.call("pisrl.experiments.search:run_worker", task)
-                    for _ in range(workers)
+                    executor.call("pisrl.experiments.search:run_worker", {**task, "worker": w})
+                    for w in range(workers)
                 ]
                 for fut in futures:
                     fut.result()

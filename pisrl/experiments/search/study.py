@@ -11,11 +11,11 @@ its run's final greedy cost over the teacher's (50 fresh paired episodes), and i
 (Monte Carlo episodes included) are the sampler's constraint: at most :data:`CRASH_LIMIT`.
 
 The sampler is TPE (multivariate, grouped for the conditional parameters, a constant liar for
-the trials that run side by side, the crash constraint set by each trial), seeded; the study
-starts with the space's :data:`~pisrl.experiments.search.space.ANCHORS`. The study lives in an
-Optuna journal file in the cache (``<cache>/search/study.journal``), so a stopped search
-resumes, and several workers — local processes or Dask workers that see the cache — run trials
-of it at once (:func:`run_worker`). Each trial's run keeps its files in
+the trials that run side by side, the crash constraint set by each trial), seeded per worker;
+the study starts with the space's :data:`~pisrl.experiments.search.space.ANCHORS`. The study
+lives in an Optuna journal file in the cache (``<cache>/search/study.journal``), so a stopped
+search resumes, and several workers — local processes or Dask workers that see the cache — run
+trials of it at once (:func:`run_worker`). Each trial's run keeps its files in
 ``<cache>/search/runs/<id>-seed-0/`` under a lock, checkpointed every 25 episodes, with its
 reported values in ``rungs.json``: a trial interrupted by a stop is failed when the search
 starts again (:func:`recover`) and its point enqueued anew; the new trial resumes the run from
@@ -339,20 +339,32 @@ def _steps_done(folder: Path) -> int:
     return 0
 
 
-def run_worker(cache: str, root_seed: int, design_name: str = DESIGN.name) -> int:
+def worker_seed(worker: int, trials_so_far: int) -> int:
+    """The sampler's seed of worker ``worker`` joining a study of ``trials_so_far`` trials: a
+    worker of its own (two workers with one seed would propose the same random points) and a
+    search restarted after a stop does not repeat the points it already asked."""
+    seq = np.random.SeedSequence([SAMPLER_SEED, int(worker), int(trials_so_far)])
+    return int(seq.generate_state(1)[0])
+
+
+def run_worker(cache: str, root_seed: int, design_name: str = DESIGN.name, worker: int = 0) -> int:
     """Run trials of the study of design ``design_name`` in ``cache`` until it has its trials
-    complete or pruned (a worker process's task, several at once); the number this one ran."""
+    complete or pruned (a worker process's task, several at once, each with its own ``worker``
+    number); the number this one ran."""
     optuna = _optuna()
     cache = Path(cache)
     d = design(design_name)
     trials = d.trials
     study = load_study(cache, d)
+    study = load_study(cache, d, sampler_seed=worker_seed(worker, len(study.trials)))
     ran = 0
 
     def log(study, trial):
         nonlocal ran
         ran += 1
-        steps = trial.user_attrs.get("last_rung_steps", trial.user_attrs.get("steps_done", 0))
+        steps = trial.user_attrs.get("steps_done", 0)
+        if trial.state == optuna.trial.TrialState.PRUNED:
+            steps = trial.user_attrs.get("last_rung_steps", steps)
         value = (
             trial.value
             if trial.value is not None
