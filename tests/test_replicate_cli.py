@@ -1,6 +1,7 @@
 """`python -m pisrl.experiments.replicate` as a user runs it: one-line errors, resumable, and the
 same bytes whatever the executor."""
 
+import contextlib
 import hashlib
 import os
 import signal
@@ -10,6 +11,8 @@ import time
 from pathlib import Path
 
 import pytest
+
+from pisrl.experiments import pipeline
 
 ROOT = Path(__file__).resolve().parent.parent
 # The smoke profile's baseline units: 20 small units, enough to be killed in the middle.
@@ -154,6 +157,41 @@ def test_a_killed_run_continues_where_it_stopped_and_ends_with_the_same_bytes(co
     assert r.returncode == 0, r.stderr
     assert f"{20 - done} unit(s) computed, {done} already saved" in r.stdout
     assert tree_digest(cache) == tree_digest(computed)
+
+
+def _session(sid: int) -> list[int]:
+    """The processes of session ``sid`` (Linux: read from /proc)."""
+    out = []
+    for p in Path("/proc").iterdir():
+        if p.name.isdigit():
+            with contextlib.suppress(OSError):
+                if os.getsid(int(p.name)) == sid:
+                    out.append(int(p.name))
+    return out
+
+
+@pytest.mark.skipif(not Path("/proc").is_dir(), reason="reads the processes from /proc")
+def test_a_killed_command_leaves_no_worker_computing(tmp_path):
+    cache = tmp_path / "cache"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "pisrl.experiments.replicate", *SMALL, "--only-compute",
+         "--jobs", "2", "--cache", str(cache)],
+        cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True,
+    )  # fmt: skip
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline and len(_session(proc.pid)) < 3:  # the workers started
+        time.sleep(0.05)
+    assert len(_session(proc.pid)) >= 3
+    proc.kill()  # the command alone, not its session: its workers must notice and end
+    proc.wait()
+    deadline = time.monotonic() + 4 * pipeline.PARENT_CHECK_S + 10
+    while time.monotonic() < deadline and _session(proc.pid):
+        time.sleep(0.1)
+    left = _session(proc.pid)
+    for pid in left:  # do not leave them behind whatever the outcome
+        with contextlib.suppress(OSError):
+            os.kill(pid, signal.SIGKILL)
+    assert left == []
 
 
 def test_one_two_workers_and_dask_give_identical_result_files(computed, tmp_path, dask_scheduler):

@@ -627,9 +627,28 @@ class _Throttled:
 _WORKER_QUEUE = None
 
 
-def _init_worker(progress_queue, numba_threads: int) -> None:
+#: How often a worker process checks that the command that started it still runs.
+PARENT_CHECK_S = 2.0
+
+
+def _exit_with(parent: int) -> None:
+    """End this worker process once process ``parent`` (the command) has gone: a stopped or
+    killed command leaves no worker computing on (its unit resumes from its checkpoint)."""
+    while True:
+        time.sleep(PARENT_CHECK_S)
+        try:
+            os.kill(parent, 0)
+        except ProcessLookupError:
+            os._exit(1)
+        except OSError:  # it exists, but is not ours to signal
+            pass
+
+
+def _init_worker(progress_queue, numba_threads: int, parent: int | None = None) -> None:
     global _WORKER_QUEUE
     _WORKER_QUEUE = progress_queue
+    if parent is not None:
+        threading.Thread(target=_exit_with, args=(parent,), daemon=True).start()
     # Share the CPUs between the workers (numba's parallel kernels); results do not depend on it.
     with contextlib.suppress(Exception):
         import numba
@@ -749,7 +768,7 @@ class LocalExecutor:
                 max_workers=jobs,
                 mp_context=ctx,
                 initializer=_init_worker,
-                initargs=(self._queue, threads),
+                initargs=(self._queue, threads, os.getpid()),
             )
             self._reader = threading.Thread(target=self._read, daemon=True)
             self._reader.start()
