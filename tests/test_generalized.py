@@ -13,7 +13,7 @@ from pisrl.algorithm.casebase import CaseBase
 from pisrl.comparators import evolution as ev
 from pisrl.comparators import risk_sensitive as rs
 from pisrl.comparators import shield as sh
-from pisrl.experiments import step1, step2
+from pisrl.experiments import generalization, replicate, step1, step2
 from pisrl.sim import helicopter, mdps
 
 SAMPLED = "sampled-2009-77"
@@ -84,3 +84,64 @@ def test_every_learner_takes_a_sampled_mdp_through_its_dict_and_gives_the_same_b
     other = type(config).from_dict({**config.to_dict(), "mdp": "2009-1"})
     run(other, tmp_path / "c")
     assert folder_digest(tmp_path / "c") != folder_digest(tmp_path / "a")
+
+
+@pytest.fixture(scope="module")
+def sources(tmp_path_factory):
+    """A finished step-2 run, evolution run and shielded run on MDP 1, each tiny."""
+    tmp = tmp_path_factory.mktemp("sources")
+    step2.run(
+        step2.ImprovementConfig(theta=0.3, mc_episodes=1, budget_steps=6000 * 3, eval_episodes=1),
+        3, tmp / "step2", initial_case_base=_start(),
+    )  # fmt: skip
+    ev.run(ev.EvolutionConfig(**SMALL_EVO), 3, tmp / "evolution")
+    sh.run(sh.ShieldConfig(**SMALL_EVO), 3, tmp / "shield")
+    return tmp
+
+
+def _transfer(artefact, source, out, seed=11):
+    config = {"artefact": artefact, "mdps": ["sampled-2009-0", "sampled-2009-1"], "episodes": 1}
+    inputs = {} if source is None else {"source": str(source)}
+    generalization.compute_transfer(config, seed, out, inputs, None)
+    return generalization.load_transfer(out)
+
+
+def test_every_artefact_flies_the_sampled_mdps_on_the_teacher_s_episodes(sources, tmp_path):
+    teacher = _transfer("teacher", None, tmp_path / "teacher")
+    assert teacher["returns"].shape == (2, 1) and list(teacher["mdps"]) == [
+        "sampled-2009-0", "sampled-2009-1",
+    ]  # fmt: skip
+    np.testing.assert_array_equal(teacher["assisted"], 1.0)
+    runs = {
+        "case_base": _transfer("case_base", sources / "step2", tmp_path / "cb"),
+        "controller": _transfer("controller", sources / "evolution", tmp_path / "alone"),
+        "shielded": _transfer("shielded", sources / "shield", tmp_path / "in"),
+    }
+    for name, run in runs.items():
+        assert list(run["mdps"]) == list(teacher["mdps"]), name
+        assert np.all((0 <= run["assisted"]) & (run["assisted"] <= 1)), name
+    again = _transfer("case_base", sources / "step2", tmp_path / "cb2")
+    assert again["returns"].tobytes() == runs["case_base"]["returns"].tobytes()
+    rng = np.random.default_rng(0)
+    same = generalization.summarize_transfer([teacher], teacher, rng)
+    assert same["cost_median"] == 1.0 and same["cost_per_mdp"] == [1.0, 1.0]
+    s = generalization.summarize_transfer(list(runs.values()), teacher, rng)
+    assert s["runs"] == 3 and s["episodes"] == 6 and len(s["cost_per_mdp"]) == 2
+    assert s["crashed_episodes"] == sum(int(r["crashed"].sum()) for r in runs.values())
+    with pytest.raises(ValueError, match="artefact must be one of"):
+        _transfer("nothing", None, tmp_path / "x")
+
+
+def test_the_generalized_units_take_every_source_of_a_plan():
+    plan = replicate.plan_units(replicate.PROFILES["smoke"], replicate.ROOT_SEED)
+    units = generalization.plan_units(plan, replicate.ROOT_SEED, transfer_mdps=3,
+                                      transfer_episodes=1, learn_mdps=2, learn_seeds=1)  # fmt: skip
+    names = {u.name for u in units}
+    assert "generalized/transfer/teacher" in names
+    assert "generalized/transfer/pisrl-literal/seed-0" in names
+    assert "generalized/transfer/shield/seed-0" in names
+    assert "generalized/learn/evolution/sampled-2009-1/seed-0" in names
+    seeds = {u.seed for u in units if u.name.startswith("generalized/transfer/")}
+    assert len(seeds) == 1  # every artefact flies the same episodes
+    learn = [u for u in units if u.name.startswith("generalized/learn/")]
+    assert all(u.config["mdp"].startswith("sampled-2009-") for u in learn)
