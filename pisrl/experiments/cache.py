@@ -419,13 +419,31 @@ class _Throttled:
 
 
 _WORKER_QUEUE = None
+#: How often a worker process checks that the command that started it still runs.
+PARENT_CHECK_S = 2.0
 
 
-def init_worker(progress_queue, numba_threads: int) -> None:
-    """A worker process's initializer: where its units' progress goes, and its share of the
-    CPUs for numba's parallel kernels (results do not depend on it)."""
+def _exit_with(parent: int) -> None:
+    """End this worker process once process ``parent`` (the command) has gone: a stopped or
+    killed command leaves no worker computing on (its unit resumes from its checkpoint)."""
+    while True:
+        time.sleep(PARENT_CHECK_S)
+        try:
+            os.kill(parent, 0)
+        except ProcessLookupError:
+            os._exit(1)
+        except OSError:  # it exists, but is not ours to signal
+            pass
+
+
+def init_worker(progress_queue, numba_threads: int, parent: int | None = None) -> None:
+    """A worker process's initializer: where its units' progress goes, its share of the CPUs
+    for numba's parallel kernels (results do not depend on it), and a watch on the command
+    ``parent`` that started it."""
     global _WORKER_QUEUE
     _WORKER_QUEUE = progress_queue
+    if parent is not None:
+        threading.Thread(target=_exit_with, args=(parent,), daemon=True).start()
     # Share the CPUs between the workers (numba's parallel kernels); results do not depend on it.
     with contextlib.suppress(Exception):
         import numba

@@ -80,7 +80,7 @@ class LocalExecutor:
                 max_workers=jobs,
                 mp_context=ctx,
                 initializer=init_worker,
-                initargs=(self._queue, threads),
+                initargs=(self._queue, threads, os.getpid()),
             )
             self._reader = threading.Thread(target=self._read, daemon=True)
             self._reader.start()

@@ -25,6 +25,7 @@ Imports: the four modules above and :mod:`pisrl.experiments.progress` (re-export
 from __future__ import annotations
 
 from pisrl.experiments.cache import BOOKKEEPING as BOOKKEEPING
+from pisrl.experiments.cache import PARENT_CHECK_S as PARENT_CHECK_S
 from pisrl.experiments.cache import PARTIAL_TIMING as PARTIAL_TIMING
 from pisrl.experiments.cache import PARTIAL_TIMING_INTERVAL_S as PARTIAL_TIMING_INTERVAL_S
 from pisrl.experiments.cache import PROGRESS_INTERVAL_S as PROGRESS_INTERVAL_S
