@@ -136,6 +136,13 @@ FIGURES = {
         _none,
         ("beyond/search_importances.py",),
     ),
+    "generalization": Figure(
+        "generalization",
+        "beyond the paper: the generalized task (every final artefact flown on 50 sampled 2009 "
+        "MDPs; PI-SRL, the comparator and the shield learning on sampled MDPs)",
+        _kind("generalized/", "pisrl_best/", "step2/", "evolution/", "shield/"),
+        ("beyond/generalization.py",),
+    ),
     "21": Figure(
         "21",
         "the journal's Fig. 21: learning curves at five risk levels and of the comparator",

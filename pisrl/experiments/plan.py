@@ -148,6 +148,17 @@ def plan_units(profile: Profile, root_seed: int) -> list[Unit]:
             budget_episodes=p.jair_episodes,
             step2=high.to_dict(),
         )
+    if _has("pisrl.experiments.generalization", "plan_units", "compute_transfer"):
+        from pisrl.experiments import generalization
+
+        units += generalization.plan_units(
+            units,
+            root_seed,
+            transfer_mdps=p.transfer_mdps,
+            transfer_episodes=p.transfer_episodes,
+            learn_mdps=p.learn_mdps,
+            learn_seeds=p.learn_seeds,
+        )
     return units
 
 
@@ -413,6 +424,9 @@ SECONDS_PER_STEP = {
     "known_space": 24e-6,
     "initial": 1.6e-6,
     "jair_parameters": 10e-6,
+    # not yet measured on the paper profile: the bench's greedy case-base step at 50 000 cases
+    # (the case bases' flights dominate the transfer units)
+    "transfer": 7e-6,
 }
 
 #: A kind with no finished unit in the cache takes the measured rate of its kin (the journal's
@@ -427,6 +441,7 @@ RATE_KIN = {"jair_step1": "step1", "jair_evolution": "evolution"}
 #: episode within a few steps.
 SECONDS_PER_STEP_BY_PREFIX = {
     "pisrl_best/": 20e-6,
+    "generalized/learn/pisrl/": 20e-6,
     "shield/safety": 16e-6,
     "fig24/poor/": 15e-6,
     "step2/literal-nosafety/": 1.3e-6,
@@ -442,7 +457,7 @@ def rate_family(name: str) -> str:
 
 
 def _is_mdp(part: str) -> bool:
-    year, _, k = part.partition("-")
+    year, _, k = part.removeprefix("sampled-").partition("-")
     return year in ("2008", "2009") and k.isdigit()
 
 

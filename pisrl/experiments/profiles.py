@@ -79,6 +79,15 @@ class Profile:
     jair_episodes: int = 5_000
     """learning episodes of each PI-SRL run of the journal's experiment; the comparator flies
     as many full episodes' steps (5 000 · 6 000 = 30 000 000)"""
+    transfer_mdps: int = 50
+    """sampled 2009 MDPs every final artefact is flown on without learning, the generalized task
+    (:mod:`pisrl.experiments.generalization`; 0: none)"""
+    transfer_episodes: int = 10
+    """episodes per sampled MDP and artefact"""
+    learn_mdps: int = 10
+    """the first of those MDPs that PI-SRL, the comparator and the shield each learn on"""
+    learn_seeds: int = 3
+    """replicates of each learner on each of those MDPs"""
     episode_steps: int = EPISODE_STEPS
     default_out: str | None = None
     """output folder when --out is not given; None: paper_figures/"""
@@ -122,8 +131,10 @@ PROFILES = {
         PAPER,
         name="quick",
         description="the paper profile's figures and budgets with 3 seeds per learner, 1 per "
-        "ablation and per other MDP, 3 runs of the journal's experiment: a first look (the "
-        "journal's runs take hours)",
+        "ablation and per other MDP, 3 runs of the journal's experiment, the generalized task's "
+        "learning on 3 sampled MDPs: a first look (the journal's runs take hours)",
+        learn_mdps=3,
+        learn_seeds=1,
         seeds=3,
         **FEW_EXTRA_SEEDS,
         long_budget_steps=None,
@@ -147,6 +158,10 @@ PROFILES = {
         step2_episodes=3,
         jair_runs=2,
         jair_episodes=3,
+        transfer_mdps=3,
+        transfer_episodes=1,
+        learn_mdps=1,
+        learn_seeds=1,
         default_out="figures-smoke",  # relative to the cache folder
     ),
 }
@@ -154,7 +169,7 @@ PROFILES["search"] = replace(
     PAPER,
     name="search",
     description="the frontier search over step-2 parameters (pisrl.experiments.search): "
-    "an Optuna study of 300 trials pruned by successive halving, then its best points "
+    "an Optuna study of 150 trials pruned by successive halving, then its best points "
     "validated at 6 000 000 and 30 000 000 steps; its record goes to replication/search/, "
     "which the paper profile reads",
     default_out="search-record",  # relative to the cache folder (pisrl.experiments.cli)

@@ -34,46 +34,27 @@ import numpy as np
 
 from pisrl.experiments import figures, generalization, stats, storage
 from pisrl.experiments.pipeline import draw_context
-from pisrl.experiments.report import row_rng
+from pisrl.experiments.report import generalized, row_rng
 
 ctx = draw_context()
 used = []
 
 
-def complete(prefix):
-    return [u for u in ctx.units.values() if u.name.startswith(prefix) and u.complete]
-
-
-teacher_units = complete("generalized/transfer/teacher")
-if not teacher_units:
+teacher_unit, groups = generalized.transfer_groups(ctx)
+if teacher_unit is None:
     raise SystemExit("generalization: no transfer results; run `python -m pisrl` first")
-teacher = generalization.load_transfer(teacher_units[0].dir)
-used.append(teacher_units[0].name)
+teacher = generalization.load_transfer(teacher_unit.dir)
+used.append(teacher_unit.name)
 
 # %% [markdown]
 # ## Transfer: the artefacts of the reported runs on the sampled MDPs
 
 # %%
-LABELS = {
-    "pisrl-literal": "PI-SRL as listed (5 000 episodes)",
-    "pisrl-variant": "PI-SRL D9 + D10 (5 000 episodes)",
-    "pisrl-best-6M": "PI-SRL, the frontier's 6M choice",
-    "pisrl-best-30M": "PI-SRL, the frontier's 30M choice",
-    "evolution-teacher": "evolution from the teacher, alone",
-    "evolution-random": "evolution from random weights, alone",
-    "shield-alone": "shielded evolution's controller, alone",
-    "shield": "shielded evolution's controller, in its shield",
-}
-groups = {}
-for u in complete("generalized/transfer/"):
-    parts = u.name.split("/")
-    if len(parts) == 4:
-        groups.setdefault(parts[2], []).append(u)
+LABELS = generalized.TRANSFER_LABELS
 rows, transfer = [], {}
 summary_t = generalization.summarize_transfer([teacher], teacher, row_rng("generalized/teacher"))
 transfer["teacher"] = summary_t
-order = ["teacher", *[k for k in LABELS if k in groups],
-         *sorted(k for k in groups if k not in LABELS)]  # fmt: skip
+order = ["teacher", *groups]
 for key in order[1:]:
     runs = [generalization.load_transfer(u.dir) for u in groups[key]]
     used += [u.name for u in groups[key]]
@@ -92,37 +73,29 @@ for key in order:
 # %% [markdown]
 # ## Learning on the sampled MDPs, beside MDP 1
 
+
 # %%
-LEARNERS = {
-    "pisrl": ("step2", "PI-SRL, the frontier's 6M choice", "pisrl_best/6M/best/"),
-    "evolution": ("evolution", "evolution from the teacher", "evolution/teacher/seed-"),
-    "shield": ("shield", "shielded evolution", "shield/envelope/seed-"),
-}
-
-
-def learning_point(kind, u):
-    s = storage.read_json(u.dir / "result.json")
-    if kind == "step2":
-        return s["crashes_learning"] + s.get("crashes_mc", 0), s["eval"][
-            "cost_ratio_cb_over_baseline"
-        ]
-    ratio = s["best"]["evaluation"]["mean"] / s["teacher_evaluation"]["mean"]
-    return s["crashes"], ratio
+def point(kind, u):
+    return generalized.learning_point(kind, storage.read_json(u.dir / "result.json"))
 
 
 learning = {}
-for key, (kind, label, mdp1_prefix) in LEARNERS.items():
-    sampled = complete(f"generalized/learn/{key}/")
-    mdp1 = [u for u in complete(mdp1_prefix) if u.config.get("mdp", "2009-1") == "2009-1"]
-    if kind == "step2":
-        mdp1 = [u for u in mdp1 if u.name.count("/") == 3]
-    else:
-        mdp1 = [u for u in mdp1 if u.name.count("/") == 2]
+for key, (kind, label, _) in generalized.LEARNERS.items():
+    sampled, mdp1 = generalized.learning_runs(ctx, key)
     if not sampled:
         continue
     used += [u.name for u in sampled + mdp1]
-    pts = np.array([learning_point(kind, u) for u in sampled], dtype=np.float64)
-    ref = np.array([learning_point(kind, u) for u in mdp1], dtype=np.float64).reshape(-1, 2)
+    pts = np.array(
+        [
+            generalized.learning_point(kind, storage.read_json(u.dir / "result.json"))
+            for u in sampled
+        ],
+        dtype=np.float64,
+    )
+    ref = np.array(
+        [generalized.learning_point(kind, storage.read_json(u.dir / "result.json")) for u in mdp1],
+        dtype=np.float64,
+    ).reshape(-1, 2)
     crashed_on = sorted({u.name.split("/")[3] for u, p in zip(sampled, pts, strict=True) if p[0]})
     learning[key] = (label, pts, ref)
     sc = stats.summarize(pts[:, 0], row_rng(f"generalized/learn/{key}/crashes"))

@@ -43,6 +43,7 @@ from pisrl.experiments.report.conference import rows_fig8 as rows_fig8
 from pisrl.experiments.report.conference import rows_fig9 as rows_fig9
 from pisrl.experiments.report.conference import rows_fig10 as rows_fig10
 from pisrl.experiments.report.conference import rows_fig11 as rows_fig11
+from pisrl.experiments.report.generalized import rows_generalized as rows_generalized
 from pisrl.experiments.report.jair import FIG24_START_CRASHES as FIG24_START_CRASHES
 from pisrl.experiments.report.jair import FIG24_TOLERANCE as FIG24_TOLERANCE
 from pisrl.experiments.report.jair import JAIR_BEST_EPISODE as JAIR_BEST_EPISODE

@@ -34,6 +34,7 @@ from pisrl.experiments.report.conference import (
     rows_fig10,
     rows_fig11,
 )
+from pisrl.experiments.report.generalized import rows_generalized
 from pisrl.experiments.report.jair import rows_jair, rows_journal_rest
 from pisrl.experiments.results import DrawContext, draw_context
 
@@ -64,6 +65,7 @@ ROW_BUILDERS: tuple[Callable[[DrawContext], list[rules.Row]], ...] = (
     rows_beyond,
     rows_journal_rest,
     rows_frontier,
+    rows_generalized,
 )
 
 
