@@ -12,8 +12,10 @@ def test_every_learner_has_units_in_every_profile(profile):
     units = replicate.plan_units(replicate.PROFILES[profile], replicate.ROOT_SEED)
     kinds = {u.kind for u in units}
     assert {"baseline", "step1", "step2", "evolution", "shield"} <= kinds
-    # the re-runs of the search's choices build their own step 1 (D17), like the search's runs
-    step2 = [u for u in units if u.kind == "step2" and not u.name.startswith("pisrl_best/")]
+    # the re-runs of the search's choices build their own step 1 (D17), like the search's runs,
+    # and so do the same choice's runs on the generalized task's sampled MDPs
+    own_step1 = ("pisrl_best/", "generalized/learn/pisrl/")
+    step2 = [u for u in units if u.kind == "step2" and not u.name.startswith(own_step1)]
     assert all(u.inputs and u.inputs[0].startswith("step1/") for u in step2)
 
 

@@ -432,6 +432,7 @@ TINY_PROFILE = replicate.Profile(
     ablation_seeds=0,
     mdp_seeds=0,
     jair_runs=0,
+    transfer_mdps=0,
     episode_steps=30,
     default_out="figures-tiny",
 )

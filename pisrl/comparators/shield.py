@@ -266,7 +266,7 @@ def shielded_episode(
     linear,
     hidden,
     clip,
-    wind,
+    table,
     normals,
     steps,
     full_altitude,
@@ -325,7 +325,7 @@ def shielded_episode(
             for j in range(ACTION_SIZE):
                 trace_act[t, j] = act[j]
             trace_teacher[t] = teacher_on
-        crashed = helicopter.control_step(state, t, act, normals[t], wind, full_altitude)
+        crashed = helicopter.control_step_table(state, t, act, normals[t], table, full_altitude)
         helicopter.observe(state, obs)
         r = helicopter.step_reward(state, t + 1, crashed)
         total += r
@@ -397,7 +397,7 @@ class Shield:
             layout.linear,
             layout.hidden,
             layout.clip,
-            wind,
+            helicopter.cached_wind_table(np.asarray(wind, dtype=np.float64), len(normals)),
             normals,
             len(normals),
             self.config.full_altitude,

@@ -25,6 +25,10 @@ from pisrl.experiments.units import DEFAULT_ROOT_SEED
 #: The root seed of every profile (the unit seeds follow from it,
 #: :func:`pisrl.experiments.units.unit_seed`).
 ROOT_SEED = DEFAULT_ROOT_SEED
+#: The literal algorithm (noise per step) with one audited reading each: γ = γ_MC = 0.99, no δ
+#: mask (D31), the lowest visited value for unvisited cases (D32), CACLA's value update (D34), a
+#: best return that decays (D33); every one at the seeds and length of the literal runs.
+READINGS = ("discounted", "no_delta_mask", "lowest_unvisited", "cacla", "decaying_best")
 #: Steps of a full episode (the simulator's, not imported: a plan is built without numba).
 EPISODE_STEPS = 6000
 
@@ -49,9 +53,12 @@ class Profile:
     """overrides of :class:`pisrl.experiments.step1.Step1Config` (its defaults otherwise)"""
     step2: dict = field(default_factory=dict)
     """overrides of :class:`pisrl.experiments.step2.ImprovementConfig` shared by every variant"""
-    step2_variants: tuple[str, ...] = ("literal", "variant", "literal-nosafety", "variant-nosafety")
+    step2_variants: tuple[str, ...] = (
+        "literal", "variant", "literal-nosafety", "variant-nosafety", *READINGS
+    )  # fmt: skip
     """named step-2 configurations (:func:`pisrl.experiments.step2.variant`): Fig. 10 draws the
-    first two; the ``-nosafety`` ones are the safety ablation of the table"""
+    first two; the ``-nosafety`` ones are the safety ablation of the table; :data:`READINGS` are
+    the literal algorithm with one reading changed each (the explanation rows of the table)"""
     step2_episodes: int | None = None
     """learning episodes of each of those step-2 runs (D23; the journal's 5 000, so that Figs. 10
     and 11 are at the journal's length); None: the profile's ``budget_steps`` (D13, the

@@ -153,8 +153,9 @@ def controller_start(hidden):
 
 
 @numba.njit(cache=True)
-def _episode(theta, linear, hidden, clip, wind, normals, steps, full_altitude):
-    """One episode of the controller θ (Eq. above); returns (return, steps flown, crashed)."""
+def _episode(theta, linear, hidden, clip, table, normals, steps, full_altitude):
+    """One episode of the controller θ (Eq. above) in the wind of ``table``
+    (:func:`pisrl.sim.helicopter.cached_wind_table`); returns (return, steps flown, crashed)."""
     n_lin = linear.shape[0]
     W = controller_weights(theta, linear)
     state, obs, x, act, z = controller_start(hidden)
@@ -163,7 +164,7 @@ def _episode(theta, linear, hidden, clip, wind, normals, steps, full_altitude):
     for t in range(steps):
         controller_action(theta, W, n_lin, hidden, obs, x, z, act)
         controller_integral(theta, clip, obs, integ, act)
-        crashed = helicopter.control_step(state, t, act, normals[t], wind, full_altitude)
+        crashed = helicopter.control_step_table(state, t, act, normals[t], table, full_altitude)
         helicopter.observe(state, obs)
         total += helicopter.step_reward(state, t + 1, crashed)
         if crashed:
@@ -173,11 +174,11 @@ def _episode(theta, linear, hidden, clip, wind, normals, steps, full_altitude):
 
 @numba.njit(cache=True, parallel=True)
 def _episodes(
-    thetas, linear, hidden, clip, wind, normals, steps, full_altitude, returns, lengths, hit
+    thetas, linear, hidden, clip, table, normals, steps, full_altitude, returns, lengths, hit
 ):
     """:func:`_episode` for every row of ``thetas`` (E, n) with ``normals[e]``, in parallel."""
     for e in numba.prange(thetas.shape[0]):
-        r, n, c = _episode(thetas[e], linear, hidden, clip, wind, normals[e], steps, full_altitude)
+        r, n, c = _episode(thetas[e], linear, hidden, clip, table, normals[e], steps, full_altitude)
         returns[e] = r
         lengths[e] = n
         hit[e] = c
@@ -208,13 +209,14 @@ def fly(
     steps = normals.shape[1]
     if not 1 <= steps <= EPISODE_STEPS:
         raise ValueError(f"normals must hold 1 to {EPISODE_STEPS} steps, got {steps}")
-    wind = _check_wind(wind)
+    table = helicopter.cached_wind_table(_check_wind(wind), steps)
     full_altitude = validation.boolean(full_altitude, "full_altitude")
     n = len(thetas)
     out = helicopter.BatchResult(np.zeros(n), np.zeros(n, np.int64), np.zeros(n, np.bool_))
     _episodes(
-        thetas, layout.linear, layout.hidden, layout.clip, wind, normals, steps, full_altitude, *out
-    )
+        thetas, layout.linear, layout.hidden, layout.clip, table, normals, steps, full_altitude,
+        *out,
+    )  # fmt: skip
     return out
 
 
@@ -226,9 +228,10 @@ def fly_one(theta, layout: Layout, wind, normals, *, full_altitude: bool = False
     )
     if not 1 <= len(normals) <= EPISODE_STEPS:
         raise ValueError(f"normals must hold 1 to {EPISODE_STEPS} steps, got {len(normals)}")
-    wind = _check_wind(wind)
+    table = helicopter.cached_wind_table(_check_wind(wind), len(normals))
     full_altitude = validation.boolean(full_altitude, "full_altitude")
     r, n, c = _episode(
-        theta, layout.linear, layout.hidden, layout.clip, wind, normals, len(normals), full_altitude
-    )
+        theta, layout.linear, layout.hidden, layout.clip, table, normals, len(normals),
+        full_altitude,
+    )  # fmt: skip
     return float(r), int(n), bool(c)
