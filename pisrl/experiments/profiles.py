@@ -176,7 +176,7 @@ PROFILES["search"] = replace(
     PAPER,
     name="search",
     description="the frontier search over step-2 parameters (pisrl.experiments.search): "
-    "an Optuna study of 150 trials pruned by successive halving, then its best points "
+    "an Optuna study of 300 trials pruned by successive halving, then its best points "
     "validated at 6 000 000 and 30 000 000 steps; its record goes to replication/search/, "
     "which the paper profile reads",
     default_out="search-record",  # relative to the cache folder (pisrl.experiments.cli)

@@ -67,7 +67,7 @@ class Design:
     """The size of a search: its study and its validation stages."""
 
     name: str = "search"
-    trials: int = 150
+    trials: int = 300
     """trials the study runs (complete and pruned; failed ones are retried)"""
     budget_steps: int = 6_000_000
     rung_steps: int = 2_000_000
