@@ -16,16 +16,9 @@ import pytest
 
 PACKAGE = Path(__file__).resolve().parent.parent / "pisrl"
 MAX_LINES = 700
-#: Modules whose text the layout leaves as it is: the case base's, whose index is being rewritten
-#: (the case base is one module, ``casebase.py``, by design), and the frontier search's package.
-#: The import rules hold for them as for every module.
-AS_THEY_ARE = {
-    "pisrl.algorithm.casebase",
-    "pisrl.algorithm.casebase_cells",
-    "pisrl.algorithm.casebase_index",
-    "pisrl.algorithm.safety",
-    "pisrl.experiments.search",
-}
+#: Modules whose text the layout leaves as it is (none today). The import rules hold for every
+#: module.
+AS_THEY_ARE: set[str] = set()
 #: The layers below the harness and the comparators: none of them imports from those.
 LOW_LAYERS = ("pisrl.sim", "pisrl.algorithm", "pisrl.portable", "pisrl.validation", "pisrl.storage")
 HIGH_LAYERS = ("pisrl.experiments", "pisrl.comparators")

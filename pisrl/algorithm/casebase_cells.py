@@ -34,6 +34,8 @@ Memory is about ``entries per case × 11`` bytes per case; the cell side (a mult
 α·θ) is the knob: :func:`choose_alpha` takes the smallest α of :data:`ALPHAS` whose estimated
 entries stay within :data:`MAX_ENTRIES` per case and :data:`MAX_BYTES` in all (at θ = 0.141:
 α = 1.25, ≈ 131 entries per case, 130 MB at 80 000 cases).
+
+Imports: numpy, numba and :mod:`pisrl.algorithm.casebase_index`.
 """
 
 from __future__ import annotations

@@ -42,6 +42,8 @@ vectors), then, for the cases whose head sum is not above the best, the remainin
 Every sum runs over the dimensions in order, as Eq. 1's brute force does, and adds non-negative
 terms, which rounding keeps monotonic: the box bound and the head sum are lower bounds of the
 exact in-order sum, so the search is exactly the brute force, ties by id included.
+
+Imports: numpy and numba only.
 """
 
 from __future__ import annotations

@@ -18,6 +18,9 @@ acts wherever it is (the teacher only while the case base is empty), and ``slot`
 distance below θ. The teacher is :func:`pisrl.sim.teacher.teacher_action`, unclipped (the
 simulator clips every action it executes); a kernel that records the executed action clips it
 with :func:`clip_action`.
+
+Imports: numpy, numba, the case base's retrieval and the simulator (its action bound, the
+teacher).
 """
 
 from __future__ import annotations

@@ -414,11 +414,13 @@ SECONDS_PER_STEP = {
     "baseline": 0.75e-6,
     "step1": 4.4e-6,
     "step2": 11.3e-6,
-    "evolution": 1.3e-6,
+    # the comparator's episodes read the cached wind table since that measurement: 1.30 → 0.79 µs
+    # a step of its episodes in one run of the same bench, so its measured 1.3e-6 scaled by 0.6
+    "evolution": 0.8e-6,
     "shield": 2e-6,  # the bench: a whole envelope-shielded run of 30 000 000 steps, 1.8 µs a step
     "jair_step1": 6.7e-6,
     "jair_step2": 11.9e-6,
-    "jair_evolution": 1.3e-6,
+    "jair_evolution": 0.8e-6,
     "risk_sensitive": 3.7e-6,
     "fig24": 4.7e-6,
     "known_space": 24e-6,

@@ -12,6 +12,8 @@ re-runs of the choices on the reported seeds, and the ablation
 describes it with its numbers.
 
 The names below are the package's public interface (what the pipeline and the draw scripts use).
+
+Imports: its own modules, which import numpy, Optuna (lazily), the step-2 run and the pipeline.
 """
 
 from pisrl.experiments.search.record import (
