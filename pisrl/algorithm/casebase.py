@@ -192,18 +192,12 @@ class CaseBase:
         n_state = validation.integer(n_state, "n_state", 1)
         n_action = validation.integer(n_action, "n_action", 1)
         capacity = validation.integer(capacity, "capacity", 0)
-        leaf_size = validation.integer(leaf_size, "leaf_size", 1)
-        min_buffer = validation.integer(min_buffer, "min_buffer", 1)
-        buffer_ratio = validation.integer(buffer_ratio, "buffer_ratio", 1)
-        self._data = allocate(
-            capacity,
-            n_state,
-            n_action,
-            leaf_size=leaf_size,
-            min_buffer=min_buffer,
-            buffer_ratio=buffer_ratio,
-            track_uses=bool(track_uses),
+        tree = (
+            validation.integer(leaf_size, "leaf_size", 1),
+            validation.integer(min_buffer, "min_buffer", 1),
+            validation.integer(buffer_ratio, "buffer_ratio", 1),
         )
+        self._data = allocate(capacity, n_state, n_action, tree, bool(track_uses))
         self._cells: dict | None = None  # the θ-cell lists of fast_data, while they hold
 
     # ---- shape and contents -------------------------------------------------------------
@@ -348,15 +342,8 @@ class CaseBase:
             return
         new_cap = max(2 * self.capacity, len(self) + int(n))
         tree = d.tree_meta
-        new = allocate(
-            new_cap,
-            self.n_state,
-            self.n_action,
-            leaf_size=int(tree[index.T_LEAF]),
-            min_buffer=int(tree[index.T_MIN_CHANGES]),
-            buffer_ratio=int(tree[index.T_RATIO]),
-            track_uses=self.track_uses,
-        )
+        shape = (int(tree[index.T_LEAF]), int(tree[index.T_MIN_CHANGES]), int(tree[index.T_RATIO]))
+        new = allocate(new_cap, self.n_state, self.n_action, shape, self.track_uses)
         cap = self.capacity
         for name in _ARRAYS + ("free",) + (("uses",) if self.track_uses else ()):
             getattr(new, name)[:cap] = getattr(d, name)
@@ -524,26 +511,9 @@ class CaseBase:
         next_id = int(z["next_id"])
         if next_id < 0 or (n and (ids[0] < 0 or np.any(np.diff(ids) <= 0) or ids[-1] >= next_id)):
             raise bad("ids must be non-negative, strictly increasing and below next_id")
-        out = cls(
-            states.shape[1],
-            actions.shape[1],
-            capacity=max(n, 1),
-            track_uses=uses is not None,
-            **index_options,
+        return cls._filled(
+            states, actions, values, last_used, ids, next_id, uses, max(n, 1), index_options
         )
-        d = out._data
-        d.states[:n] = states
-        d.actions[:n] = actions
-        d.values[:n] = values
-        d.last_used[:n] = last_used
-        d.ids[:n] = ids
-        if uses is not None:
-            d.uses[:n] = uses
-        d.meta[M_LIVE] = n
-        d.meta[M_HIGH] = n
-        d.meta[M_NEXT_ID] = next_id
-        rebuild_index(d)
-        return out
 
     @classmethod
     def from_arrays(
@@ -584,24 +554,34 @@ class CaseBase:
             capacity = validation.integer(capacity, "capacity", 0)
         if uses is not None:
             uses = validation.array(uses, "uses", (n,), dtype=np.int64)
+        return cls._filled(
+            states, actions, values, last_used, np.arange(n), n, uses, max(n, capacity or 1), kw
+        )
+
+    @classmethod
+    def _filled(
+        cls, states, actions, values, last_used, ids, next_id, uses, capacity, options
+    ) -> CaseBase:
+        """A case base of the checked arrays' n cases in slots 0 … n − 1, its index built."""
+        n = states.shape[0]
         out = cls(
             states.shape[1],
             actions.shape[1],
-            capacity=max(n, capacity or 1),
+            capacity=capacity,
             track_uses=uses is not None,
-            **kw,
+            **options,
         )
         d = out._data
         d.states[:n] = states
         d.actions[:n] = actions
         d.values[:n] = values
         d.last_used[:n] = last_used
+        d.ids[:n] = ids
         if uses is not None:
             d.uses[:n] = np.asarray(uses, dtype=np.int64)
-        d.ids[:n] = np.arange(n)
         d.meta[M_LIVE] = n
         d.meta[M_HIGH] = n
-        d.meta[M_NEXT_ID] = n
+        d.meta[M_NEXT_ID] = next_id
         rebuild_index(d)
         return out
 

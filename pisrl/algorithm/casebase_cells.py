@@ -265,14 +265,7 @@ def _build(states, ids, high, theta, alpha, h):
             key += (g[j, i] // k - cmin[i]) * stride[i]
         home[j] = key
     order = np.argsort(home, kind="mergesort")
-    width = (2 * reach) // k + 2
-    per = width**h
-    cand = np.empty((h, width), dtype=np.int64)
-    cost = np.empty_like(cand)
-    ncand = np.empty(h, dtype=np.int64)
-    out_key = np.empty(per, dtype=np.int64)
-    out_cost = np.empty(per, dtype=np.int64)
-    out_code = np.empty((per, h), dtype=np.int64)
+    cand, cost, ncand, out_key, out_cost, out_code = _list_scratch(h, (2 * reach) // k + 2)
     # Count the entries of every cell and class. Table rows: key, start, count, cell number.
     bits = 10
     table = np.full((1 << bits, 4), -1, dtype=np.int64)
@@ -352,11 +345,9 @@ def _build(states, ids, high, theta, alpha, h):
 
 
 @numba.njit(cache=True)
-def _estimate(states, ids, high, theta, alpha, h, every):
-    """Mean entries per case of the lists for α, from every ``every``-th live case."""
-    w, k, reach, limit = _grid(theta, alpha)
-    inv = 1.0 / w
-    width = (2 * reach) // k + 2
+def _list_scratch(h, width):
+    """The work arrays of the cells a case lists into: per head dimension its ``width``
+    candidate bins and their costs, and the up to width^h cells with their keys, costs, codes."""
     per = width**h
     cand = np.empty((h, width), dtype=np.int64)
     cost = np.empty_like(cand)
@@ -364,6 +355,15 @@ def _estimate(states, ids, high, theta, alpha, h, every):
     out_key = np.empty(per, dtype=np.int64)
     out_cost = np.empty(per, dtype=np.int64)
     out_code = np.empty((per, h), dtype=np.int64)
+    return cand, cost, ncand, out_key, out_cost, out_code
+
+
+@numba.njit(cache=True)
+def _estimate(states, ids, high, theta, alpha, h, every):
+    """Mean entries per case of the lists for α, from every ``every``-th live case."""
+    w, k, reach, limit = _grid(theta, alpha)
+    inv = 1.0 / w
+    cand, cost, ncand, out_key, out_cost, out_code = _list_scratch(h, (2 * reach) // k + 2)
     zero = np.zeros(h, dtype=np.int64)
     g = np.empty(h, dtype=np.int64)
     seen = 0
@@ -533,7 +533,7 @@ def search(data, s, bound):
     best_id = _I64_MAX
     hint = tree[index.T_HINT_SLOT]
     if hint >= 0 and ids[hint] == tree[index.T_HINT_ID]:
-        d = index._sq_dist(states, hint, s)
+        d = index.sq_dist(states, hint, s)
         if d <= best:
             best = d
             best_slot = hint

@@ -107,18 +107,12 @@ class CaseBaseData(NamedTuple):
     cell_query: np.ndarray
 
 
-def allocate(
-    capacity: int,
-    n_state: int = 12,
-    n_action: int = 4,
-    *,
-    leaf_size: int = DEFAULT_LEAF_SIZE,
-    min_buffer: int = DEFAULT_MIN_BUFFER,
-    buffer_ratio: int = DEFAULT_BUFFER_RATIO,
-    track_uses: bool = False,
-) -> CaseBaseData:
-    """An empty :class:`CaseBaseData` with room for ``capacity`` cases (``track_uses``: with
-    the D18 use counter)."""
+def allocate(capacity: int, n_state: int, n_action: int, tree: tuple, track_uses: bool):
+    """An empty :class:`CaseBaseData` with room for ``capacity`` cases of ``n_state``-D states
+    and ``n_action``-D actions, its index of ``tree`` = (leaf size, minimum buffer, buffer
+    ratio), with the D18 use counter when ``track_uses``
+    (:class:`~pisrl.algorithm.casebase.CaseBase` checks the arguments)."""
+    leaf_size, min_buffer, buffer_ratio = tree
     capacity = max(1, int(capacity))
     meta = np.zeros(N_META, dtype=np.int64)
     meta[M_USED_LB] = _I64_MIN
@@ -166,14 +160,7 @@ def is_live(data, slot, cid):
     return slot >= 0 and cid >= 0 and data.ids[slot] == cid
 
 
-@numba.njit(cache=True, inline="always")
-def _sq_dist(points, row, s):
-    """Squared Eq. 1 distance of ``points[row]`` to ``s``, summed over dimensions 0, 1, …"""
-    acc = 0.0
-    for i in range(s.shape[0]):
-        d = points[row, i] - s[i]
-        acc += d * d
-    return acc
+_sq_dist = index.sq_dist  # the squared Eq. 1 distance, summed over dimensions 0, 1, …
 
 
 @numba.njit(cache=True)

@@ -125,7 +125,7 @@ def allocate(capacity: int, n_state: int, leaf_size: int, min_changes: int, rati
 # Search
 # --------------------------------------------------------------------------------------------
 @numba.njit(cache=True, inline="always")
-def _sq_dist(points, row, s):
+def sq_dist(points, row, s):
     """Squared Eq. 1 distance of ``points[row]`` to ``s``, summed over dimensions 0, 1, …"""
     acc = 0.0
     for i in range(s.shape[0]):
@@ -157,7 +157,7 @@ def search(data, s, bound):
     best_id = _I64_MAX
     hint = meta[T_HINT_SLOT]
     if hint >= 0 and data.ids[hint] == meta[T_HINT_ID]:
-        d = _sq_dist(states, hint, s)
+        d = sq_dist(states, hint, s)
         if d <= best:
             best = d
             best_slot = hint

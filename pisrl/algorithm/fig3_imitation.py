@@ -96,6 +96,17 @@ POLICIES = {"teacher": POLICY_TEACHER, "case_base": POLICY_CASE_BASE, "pure": PO
 # --------------------------------------------------------------------------------------------
 # Compiled kernels
 # --------------------------------------------------------------------------------------------
+@numba.njit(cache=True, inline="always")
+def _fly(state, k, a, xi, normals, noisy, wind, table, full_altitude):
+    """Execute action ``a`` at step ``k`` (the gusts of ``normals[k]`` when ``noisy``), in the
+    wind of ``table`` when there is one, else of the coefficients ``wind``; whether it crashed."""
+    if noisy:
+        xi[:] = normals[k]
+    if table is None:
+        return control_step(state, k, a, xi, wind, full_altitude)
+    return control_step_table(state, k, a, xi, table, full_altitude)
+
+
 @numba.njit(cache=True)
 def imitation_episode(
     data,
@@ -141,12 +152,7 @@ def imitation_episode(
             added += 1
             manage(data, episode, mu, phi, hard_cap)  # Fig. 3: call case base management routines
         # Fig. 3: Execute a_k, and receive s_{k+1}
-        if noisy:
-            xi[:] = normals[k]
-        if table is None:
-            crashed = control_step(state, k, a_k, xi, wind, full_altitude)
-        else:
-            crashed = control_step_table(state, k, a_k, xi, table, full_altitude)
+        crashed = _fly(state, k, a_k, xi, normals, noisy, wind, table, full_altitude)
         total_reward += step_reward(state, k + 1, crashed)
         observe(state, s_k)
         k += 1  # Fig. 3: Set k = k + 1
@@ -221,12 +227,7 @@ def policy_episode(
             trace_obs[k] = s
             trace_actions[k] = a
             trace_case[k] = c
-        if noisy:
-            xi[:] = normals[k]
-        if table is None:
-            crashed = control_step(state, k, a, xi, wind, full_altitude)
-        else:
-            crashed = control_step_table(state, k, a, xi, table, full_altitude)
+        crashed = _fly(state, k, a, xi, normals, noisy, wind, table, full_altitude)
         r = step_reward(state, k + 1, crashed)
         total += r
         if record and c >= 0:
