@@ -54,8 +54,9 @@ def rows_beyond(ctx: DrawContext) -> list[rules.Row]:
         results = [storage.read_json(u.dir / "result.json") for u in units]
         ev = [res.get("eval", {}) for res in results]
         if all("cb_return" in e and "baseline_return" in e for e in ev):
+            name = READING_LABELS.get(group, group)
             text = (
-                f"PI-SRL ({group}): greedy CB policy after step 2, cost over the teacher's on "
+                f"PI-SRL ({name}): greedy CB policy after step 2, cost over the teacher's on "
                 "the same fresh episodes (< 1: better than the teacher)"
             )
             ratios = [e["cb_return"]["mean"] / e["baseline_return"]["mean"] for e in ev]
@@ -73,6 +74,17 @@ def rows_beyond(ctx: DrawContext) -> list[rules.Row]:
     for kind in ("evolution", "shield"):
         rows += _rows_policy_search(ctx, kind)
     return rows + rows_learner_goals(ctx)
+
+
+#: The audited readings (:data:`pisrl.experiments.profiles.READINGS`), each the literal algorithm
+#: with one reading changed, as the table names them.
+READING_LABELS = {
+    "discounted": "as listed but γ = γ_MC = 0.99",
+    "no_delta_mask": "as listed but no δ mask, D31",
+    "lowest_unvisited": "as listed but the lowest V for unvisited cases, D32",
+    "decaying_best": "as listed but a best return that decays, D33, β = 0.01",
+    "cacla": "as listed but CACLA's value update, D34",
+}
 
 
 #: The goals of the stronger learners on 2009 MDP 1 (the best controller flying alone on 100

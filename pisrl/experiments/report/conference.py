@@ -6,7 +6,8 @@ Fig. 9's Gaussian-looking actions, Fig. 10's crashes and final returns of PI-SRL
 evolutionary comparator (and their comparison), Fig. 11's actions after step 2. The value and
 count rules are :mod:`pisrl.experiments.report.rules`; a qualitative row states its own test.
 
-Imports: numpy, :mod:`pisrl.experiments.stats`, :mod:`pisrl.experiments.storage` and the
+Imports: numpy, :mod:`pisrl.experiments.stats`, :mod:`pisrl.experiments.storage`, the audited
+readings of :mod:`pisrl.experiments.profiles` (left to the rows beyond the paper) and the
 report's :mod:`~pisrl.experiments.report.rules` and :mod:`~pisrl.experiments.report.reading`.
 """
 
@@ -17,6 +18,7 @@ import math
 import numpy as np
 
 from pisrl.experiments import stats, storage
+from pisrl.experiments.profiles import READINGS
 from pisrl.experiments.report import reading, rules
 from pisrl.experiments.results import DrawContext
 
@@ -203,6 +205,8 @@ def rows_fig10(ctx: DrawContext) -> list[rules.Row]:
             )  # fmt: skip
             continue
         for group, units in groups.items():
+            if group in READINGS:  # beyond the paper: rows_beyond's explanation rows
+                continue
             name = f"{label} ({group})"
             tag = f"fig10.{kind}.{group}"
             curves = [reading.load_curve(u.dir) for u in units]
