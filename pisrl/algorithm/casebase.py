@@ -84,11 +84,11 @@ steps), whose build takes ≈ 0.2 / 0.8–1.2 / 1.8–2.2 s and 25 / 78 / 130 MB
 case); an insertion or a deletion ≈ 2–3 µs (3.4–3.8 steps). The tree's rebuild costs ≈ 23–28 ms
 at 40 000 cases, about once per 20 000 changes.
 
-The storage and its compiled operations are in :mod:`pisrl.algorithm.casebase_data`, whose every
-name this module re-exports; this module holds the Python wrapper :class:`CaseBase` and the check
-of a helicopter case base.
+The storage and its compiled operations are in :mod:`pisrl.algorithm.casebase_data`, whose
+every public name this module re-exports; this module holds the Python wrapper
+:class:`CaseBase` and the check of a helicopter case base.
 
-Imports: numpy, numba, :mod:`pisrl.storage`, :mod:`pisrl.validation` and the case base's own
+Imports: numpy, :mod:`pisrl.storage`, :mod:`pisrl.validation` and the case base's own
 modules (casebase_data, casebase_index, casebase_cells).
 """
 
@@ -105,11 +105,6 @@ import numpy as np
 from pisrl import storage, validation
 from pisrl.algorithm import casebase_cells as cells
 from pisrl.algorithm import casebase_index as index
-from pisrl.algorithm.casebase_data import _DTYPES as _DTYPES
-from pisrl.algorithm.casebase_data import _FLOAT_FIELDS as _FLOAT_FIELDS
-from pisrl.algorithm.casebase_data import _I64_MAX as _I64_MAX
-from pisrl.algorithm.casebase_data import _I64_MIN as _I64_MIN
-from pisrl.algorithm.casebase_data import _PER_SLOT as _PER_SLOT
 from pisrl.algorithm.casebase_data import DEFAULT_BUFFER_RATIO as DEFAULT_BUFFER_RATIO
 from pisrl.algorithm.casebase_data import DEFAULT_LEAF_SIZE as DEFAULT_LEAF_SIZE
 from pisrl.algorithm.casebase_data import DEFAULT_MIN_BUFFER as DEFAULT_MIN_BUFFER
@@ -127,8 +122,6 @@ from pisrl.algorithm.casebase_data import M_NEXT_ID as M_NEXT_ID
 from pisrl.algorithm.casebase_data import M_USED_LB as M_USED_LB
 from pisrl.algorithm.casebase_data import N_META as N_META
 from pisrl.algorithm.casebase_data import CaseBaseData as CaseBaseData
-from pisrl.algorithm.casebase_data import _set_last_used as _set_last_used
-from pisrl.algorithm.casebase_data import _sq_dist as _sq_dist
 from pisrl.algorithm.casebase_data import add_case as add_case
 from pisrl.algorithm.casebase_data import allocate as allocate
 from pisrl.algorithm.casebase_data import append_case as append_case

@@ -8,9 +8,9 @@ function (nearest, nearest within θ, add, replace, mark used, delete, least rec
 brute force of Eq. 1); :func:`check_data` checks a :class:`CaseBaseData` before a kernel reads it.
 What a case, a slot and an id are, and how the index answers exactly, is in
 :mod:`pisrl.algorithm.casebase`, whose :class:`~pisrl.algorithm.casebase.CaseBase` wraps one
-:class:`CaseBaseData` for Python code and re-exports every name of this module.
+:class:`CaseBaseData` for Python code and re-exports every public name of this module.
 
-Imports: numpy, numba, :mod:`pisrl.validation` and the index modules.
+Imports: numpy, numba and the index modules (casebase_index, casebase_cells).
 """
 
 from __future__ import annotations

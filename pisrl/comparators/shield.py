@@ -280,7 +280,7 @@ def shielded_episode(
     trace_act,
     trace_teacher,
 ):
-    """One episode of candidate θ under the shield ``kind`` (0 none, 1 envelope, 2 safety).
+    """One episode of θ under the shield ``kind`` (0 none, 1 envelope, 2 safety), wind ``table``.
 
     ``handback`` < 0: never; ``trace_*`` (steps, 12), (steps, 4), (steps,) record the observation,
     the executed (unclipped) action and who acted at every step (length 0: not recorded).

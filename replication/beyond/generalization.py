@@ -75,27 +75,14 @@ for key in order:
 
 
 # %%
-def point(kind, u):
-    return generalized.learning_point(kind, storage.read_json(u.dir / "result.json"))
-
-
 learning = {}
 for key, (kind, label, _) in generalized.LEARNERS.items():
     sampled, mdp1 = generalized.learning_runs(ctx, key)
     if not sampled:
         continue
     used += [u.name for u in sampled + mdp1]
-    pts = np.array(
-        [
-            generalized.learning_point(kind, storage.read_json(u.dir / "result.json"))
-            for u in sampled
-        ],
-        dtype=np.float64,
-    )
-    ref = np.array(
-        [generalized.learning_point(kind, storage.read_json(u.dir / "result.json")) for u in mdp1],
-        dtype=np.float64,
-    ).reshape(-1, 2)
+    pts = generalized.learning_points(kind, sampled)
+    ref = generalized.learning_points(kind, mdp1)
     crashed_on = sorted({u.name.split("/")[3] for u, p in zip(sampled, pts, strict=True) if p[0]})
     learning[key] = (label, pts, ref)
     sc = stats.summarize(pts[:, 0], row_rng(f"generalized/learn/{key}/crashes"))

@@ -70,6 +70,12 @@ def learning_point(kind: str, result: Mapping) -> tuple[float, float]:
     return float(result["crashes"]), float(ratio)
 
 
+def learning_points(kind: str, units) -> np.ndarray:
+    """(crashes while learning, final cost over the teacher's) of each of ``units``: (n, 2)."""
+    pts = [learning_point(kind, storage.read_json(u.dir / "result.json")) for u in units]
+    return np.array(pts, dtype=np.float64).reshape(-1, 2)
+
+
 def learning_runs(ctx: DrawContext, learner: str) -> tuple[list, list]:
     """The learner's complete runs on sampled MDPs, and its runs on MDP 1 (its reported ones)."""
     kind, _, prefix = LEARNERS[learner]
@@ -123,16 +129,14 @@ def rows_generalized(ctx: DrawContext) -> list[rules.Row]:
         sampled, mdp1 = learning_runs(ctx, learner)
         if not sampled:
             continue
-        pts = np.array(
-            [learning_point(kind, storage.read_json(u.dir / "result.json")) for u in sampled]
-        )
-        ref = [learning_point(kind, storage.read_json(u.dir / "result.json")) for u in mdp1]
+        pts = learning_points(kind, sampled)
+        ref = learning_points(kind, mdp1)
         crashed = zip(sampled, pts[:, 0], strict=True)
         crashed_on = sorted({u.name.split("/")[3] for u, c in crashed if c > 0})
         mdp1_text = (
-            f"on MDP 1: {np.mean([c for c, _ in ref]):,.1f} crashes, cost "
-            f"{np.median([r for _, r in ref]):.3f} (median of {len(ref)})"
-            if ref
+            f"on MDP 1: {ref[:, 0].mean():,.1f} crashes, cost {np.median(ref[:, 1]):.3f} "
+            f"(median of {len(ref)})"
+            if len(ref)
             else "no MDP-1 runs in this plan"
         )
         tag = f"beyond.generalized.learn.{learner}"
