@@ -387,8 +387,8 @@ def _journal_rest_units(
 
 def _best_units(p: Profile, root_seed: int) -> list[Unit]:
     """The search's chosen configurations (``replication/search/chosen.json``, when committed)
-    on the profile's step-2 seeds at their budgets, and the ablation of the 6 000 000-step one.
-    A toy profile scales the budgets by its own budget over 6 000 000."""
+    on the profile's step-2 seeds at their budgets, and the ablation of the 6 000 000-step one on
+    its ablation seeds. A toy profile scales the budgets by its own budget over 6 000 000."""
     from pisrl.experiments import search
 
     seeds = p.seeds if p.step2_seeds is None else p.step2_seeds
@@ -396,6 +396,7 @@ def _best_units(p: Profile, root_seed: int) -> list[Unit]:
         root_seed,
         seeds=seeds,
         overrides=p.step2,
+        ablation_seeds=min(p.ablation_seeds, seeds),
         budget_scale=p.budget_steps / 6_000_000,
     )
 

@@ -3,7 +3,8 @@
 :func:`best_units` re-runs each chosen configuration (``replication/search/chosen.json``) on the
 reported step-2 seeds at its budget (``pisrl_best/<budget>/best/seed-<r>``) and, at 6 000 000
 steps, each of its ingredients back to the project's default — a reading of the listing back to
-the listing's (D31–D34) — one at a time (``pisrl_best/6M/default-<ingredient>/seed-<r>``).
+the listing's (D31–D34) — one at a time, on the profile's ablation seeds
+(``pisrl_best/6M/default-<ingredient>/seed-<r>``).
 :func:`best_entry` is one entry of ``pisrl_best.json``.
 
 Imports: :mod:`pisrl.experiments.pipeline`, ``step2``; the search's record.
@@ -63,12 +64,14 @@ def best_units(
     *,
     seeds: int,
     overrides: Mapping,
+    ablation_seeds: int | None = None,
     chosen: Sequence[Mapping] | None = None,
     budget_scale: float = 1.0,
     ablate_budgets: Sequence[int] = (6_000_000,),
 ) -> list[Unit]:
     """Units of the paper profile: each chosen configuration on ``seeds`` fresh seeds at its
-    budget, and, at ``ablate_budgets``, each ingredient of it back to the default.
+    budget, and, at ``ablate_budgets``, each ingredient of it back to the default on the first
+    ``ablation_seeds`` of them (default: all; the paper profile's ablations have 5).
 
     ``overrides``: the profile's step-2 overrides (evaluation size; its budget is replaced by the
     chosen one times ``budget_scale``, so that a toy profile runs toy budgets). The seeds are the
@@ -90,6 +93,8 @@ def best_units(
         cost = record.unit_cost(run_budget, variants["best"].eval_episodes)
         for r in range(seeds):
             for name, cfg in variants.items():
+                if name != "best" and ablation_seeds is not None and r >= ablation_seeds:
+                    continue
                 units.append(
                     Unit(
                         kind="step2",
