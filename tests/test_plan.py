@@ -114,8 +114,8 @@ def test_the_estimate_takes_the_rate_of_the_nearest_finished_units(tmp_path):
     plan = _FakePlan(tmp_path, units, done)
     one = {n: replicate.estimate(plan, [n, *done], 1)["work_s"] for n in units if n not in done}
     assert one["step2/literal/seed-1"] == pytest.approx(10.0)
-    # the kind's rate pools its finished units: (10 + 40) s over 2e6 steps
-    assert one["step2/variant/seed-0"] == pytest.approx(2e6 * 25e-6)
+    # the kind's rate pools its finished units of no group (not pisrl_best's 40 µs a step)
+    assert one["step2/variant/seed-0"] == pytest.approx(2e6 * 10e-6)
     assert one["pisrl_best/30M/best/seed-0"] == pytest.approx(5e6 * 40e-6)
     assert one["pisrl_best/6M/default-bound/seed-0"] == pytest.approx(40.0)
     assert one["shield/envelope/2009-4/seed-0"] == pytest.approx(6.0)

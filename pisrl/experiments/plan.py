@@ -438,13 +438,16 @@ SECONDS_PER_STEP = {
 RATE_KIN = {"jair_step1": "step1", "jair_evolution": "evolution"}
 
 #: Groups of units, by name prefix, whose rate is far from their kind's (seconds per planned
-#: step, measured like :data:`SECONDS_PER_STEP`): the frontier's choice keeps up to 100 000 cases
-#: and holds its noise per episode, the safety-shielded learner and Fig. 24's poor start crash
-#: and fly the teacher's fallback often, and step 2 without the safety function crashes every
-#: episode within a few steps.
+#: step, measured like :data:`SECONDS_PER_STEP`), so that their finished units never set the rate
+#: of the rest of their kind: the frontier's choice bounds its case base, the safety-shielded
+#: learner and Fig. 24's poor start crash and fly the teacher's fallback often, and step 2
+#: without the safety function crashes every episode within a few steps.
 SECONDS_PER_STEP_BY_PREFIX = {
-    "pisrl_best/": 20e-6,
-    "generalized/learn/pisrl/": 20e-6,
+    # measured: the choice's first 25 re-runs and ablation runs at 6 000 000 steps (its bound of
+    # 27 566 cases keeps the case base small); its runs on the sampled MDPs, not yet measured,
+    # are taken to cost the same
+    "pisrl_best/": 5.4e-6,
+    "generalized/learn/pisrl/": 5.4e-6,
     "shield/safety": 16e-6,
     "fig24/poor/": 15e-6,
     "step2/literal-nosafety/": 1.3e-6,
@@ -479,7 +482,8 @@ def estimate(plan: Plan, names: Sequence[str], workers: int) -> dict:
     cache (their ``timing.json``) nearest to it: those of its family (:func:`rate_family`: the
     same configuration on other seeds or MDPs), else of its group
     (:data:`SECONDS_PER_STEP_BY_PREFIX`), else the group's default rate, else the measured rate
-    of its kind, else of its kind's kin (:data:`RATE_KIN`), else :data:`SECONDS_PER_STEP`.
+    of its kind (the units of no group), else of its kind's kin (:data:`RATE_KIN`), else
+    :data:`SECONDS_PER_STEP`.
     """
     todo = [n for n in plan.subset(names) if not plan.is_complete(n)]
     done_time: dict[tuple[str, str], float] = {}
@@ -491,8 +495,8 @@ def estimate(plan: Plan, names: Sequence[str], workers: int) -> dict:
             wall = float(storage.read_json(plan.folder(n) / "timing.json")["wall_time_s"])
             u = plan.units[n]
             prefix = _rate_prefix(n)
-            keys = [("family", rate_family(n)), ("kind", u.kind)]
-            keys += [("prefix", prefix)] if prefix is not None else []
+            group = ("prefix", prefix) if prefix is not None else ("kind", u.kind)
+            keys = [("family", rate_family(n)), group]
             for key in keys:
                 done_time[key] = done_time.get(key, 0.0) + wall
                 done_cost[key] = done_cost.get(key, 0.0) + u.cost
