@@ -443,11 +443,11 @@ RATE_KIN = {"jair_step1": "step1", "jair_evolution": "evolution"}
 #: learner and Fig. 24's poor start crash and fly the teacher's fallback often, and step 2
 #: without the safety function crashes every episode within a few steps.
 SECONDS_PER_STEP_BY_PREFIX = {
-    # measured: the choice's first 25 re-runs and ablation runs at 6 000 000 steps (its bound of
-    # 27 566 cases keeps the case base small); its runs on the sampled MDPs, not yet measured,
-    # are taken to cost the same
-    "pisrl_best/": 5.4e-6,
-    "generalized/learn/pisrl/": 5.4e-6,
+    # measured on the paper profile: the choice's 75 re-runs and ablation runs (6 000 000 and
+    # 30 000 000 steps; its bound of 27 566 cases keeps the case base small) and its first 11 runs
+    # on the sampled MDPs
+    "pisrl_best/": 6.4e-6,
+    "generalized/learn/pisrl/": 6.1e-6,
     "shield/safety": 16e-6,
     "fig24/poor/": 15e-6,
     "step2/literal-nosafety/": 1.3e-6,
