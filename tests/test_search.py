@@ -275,3 +275,30 @@ def test_the_record_is_read_from_the_repository_the_command_runs_from(tmp_path, 
     assert search.read_chosen() == []  # a record folder without choices
     monkeypatch.chdir(tmp_path / "replication")  # elsewhere: the source tree's record
     assert search.record_dir() == storage.REPO_ROOT / search.RECORD_DIR
+
+
+def test_the_frontier_rows_count_the_seeds_within_the_goal_and_the_greedy_crashes(tmp_path):
+    """The re-runs' rows: the goal is judged on the mean (here missed, one seed's greedy case
+    base crashed), with the seeds within it and the greedy evaluation's crashes beside it."""
+    from types import SimpleNamespace
+
+    from pisrl import storage
+    from pisrl.experiments.report import beyond
+
+    units = []
+    for r, (ratio, crashes, greedy) in enumerate([(0.3, 0, 0), (0.35, 1, 0), (2.9, 4, 3)]):
+        d = tmp_path / f"seed-{r}"
+        d.mkdir()
+        result = {
+            "eval": {"cost_ratio_cb_over_baseline": ratio, "cb_crashes": greedy, "episodes": 100},
+            "crashes_learning": crashes,
+            "crashes_mc": 0,
+        }
+        storage.atomic_write_json(d / "result.json", result)
+        units.append(SimpleNamespace(name=f"pisrl_best/6M/best/seed-{r}", dir=d))
+    ctx = SimpleNamespace(of_kind=lambda kind: units if kind == "step2" else [])
+    rows = {row.id: row for row in beyond.rows_frontier(ctx)}
+    cost = rows["beyond.frontier.6M.best.greedy_over_teacher"]
+    assert "not met" in cost.reason and "2 of 3 seeds within the cost goal" in cost.reason
+    assert "1 whose greedy case base crashed" in cost.reason
+    assert "of 100" in rows["beyond.frontier.6M.best.greedy_crashes"].quantity

@@ -269,6 +269,7 @@ def rows_frontier(ctx: DrawContext) -> list[rules.Row]:
         results = [storage.read_json(u.dir / "result.json") for u in units]
         ratios = [r["eval"]["cost_ratio_cb_over_baseline"] for r in results]
         crashes = [r["crashes_learning"] + r.get("crashes_mc", 0) for r in results]
+        greedy_crashes = [r["eval"]["cb_crashes"] for r in results]
         tag = f"beyond.frontier.{budget}.{variant}"
         if variant == "best":
             goal = FRONTIER_GOALS.get(budget)
@@ -277,9 +278,12 @@ def rows_frontier(ctx: DrawContext) -> list[rules.Row]:
                 and float(np.mean(ratios)) <= goal
                 and float(np.mean(crashes)) <= FRONTIER_CRASH_LIMIT
             )
+            within = sum(r <= goal for r in ratios) if goal is not None else 0
             verdict = (
                 f"goal ≤ {goal:g} with ≤ {FRONTIER_CRASH_LIMIT:g} crashes per run: "
-                f"{'met' if met else 'not met'} ({float(np.mean(crashes)):.1f} crashes per run)"
+                f"{'met' if met else 'not met'} ({float(np.mean(crashes)):.1f} crashes per run; "
+                f"{within} of {len(ratios)} seeds within the cost goal; "
+                f"{sum(c > 0 for c in greedy_crashes)} whose greedy case base crashed)"
                 if goal is not None
                 else "no goal at this budget"
             )
@@ -300,4 +304,11 @@ def rows_frontier(ctx: DrawContext) -> list[rules.Row]:
             "episodes during learning (Monte Carlo episodes included)"
         )
         rows.append(beyond_row(f"{tag}.crashes", text, crashes, fmt="{:,.1f}"))
+        episodes = results[0]["eval"]["episodes"]
+        text = (
+            f"PI-SRL, {'the choice' if variant == 'best' else variant} at {budget} steps: crashed "
+            f"episodes of the final case base's greedy evaluation (of {episodes}; a crash's "
+            "remaining steps pay the most, so one crash raises the cost ratio)"
+        )
+        rows.append(beyond_row(f"{tag}.greedy_crashes", text, greedy_crashes, fmt="{:,.1f}"))
     return rows
