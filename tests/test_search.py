@@ -239,6 +239,12 @@ def test_the_paper_profile_reruns_each_choice_on_fresh_seeds_and_ablates_the_6m_
         ROOT, seeds=1, overrides={"mc_episodes": 2}, chosen=chosen, budget_scale=0.006
     )
     assert {u.config["budget_steps"] for u in toy} == {36_000, 180_000}
+    # the ablation on the first ablation seeds only, the choice on every seed
+    few = search.best_units(
+        ROOT, seeds=3, overrides={"eval_episodes": 100}, chosen=chosen, ablation_seeds=1
+    )
+    abl_seeds = {n.name.rsplit("/", 1)[1] for n in few if "/default-" in n.name}
+    assert abl_seeds == {"seed-0"} and len(few) == 3 + n_abl + 3
 
 
 @pytest.fixture(scope="module")
