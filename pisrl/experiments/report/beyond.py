@@ -299,16 +299,17 @@ def rows_frontier(ctx: DrawContext) -> list[rules.Row]:
             verdict = "ablation"
         reason = f"not in the paper; {verdict}"
         rows.append(beyond_row(f"{tag}.greedy_over_teacher", text, ratios, reason=reason))
-        text = (
-            f"PI-SRL, {'the choice' if variant == 'best' else variant} at {budget} steps: crashed "
-            "episodes during learning (Monte Carlo episodes included)"
-        )
-        rows.append(beyond_row(f"{tag}.crashes", text, crashes, fmt="{:,.1f}"))
+        who = f"PI-SRL, {'the choice' if variant == 'best' else variant} at {budget} steps"
         episodes = results[0]["eval"]["episodes"]
-        text = (
-            f"PI-SRL, {'the choice' if variant == 'best' else variant} at {budget} steps: crashed "
-            f"episodes of the final case base's greedy evaluation (of {episodes}; a crash's "
-            "remaining steps pay the most, so one crash raises the cost ratio)"
-        )
-        rows.append(beyond_row(f"{tag}.greedy_crashes", text, greedy_crashes, fmt="{:,.1f}"))
+        for row, what, samples in (
+            ("crashes", "during learning (Monte Carlo episodes included)", crashes),
+            (
+                "greedy_crashes",
+                f"of the final case base's greedy evaluation (of {episodes}; a crash's remaining "
+                "steps pay the most, so one crash raises the cost ratio)",
+                greedy_crashes,
+            ),
+        ):
+            text = f"{who}: crashed episodes {what}"
+            rows.append(beyond_row(f"{tag}.{row}", text, samples, fmt="{:,.1f}"))
     return rows
