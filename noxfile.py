@@ -126,14 +126,25 @@ def _replicate(session: nox.Session, *args: str, lock: str = "figures") -> None:
 
 @nox.session(python=PYTHON)
 def figures(session: nox.Session) -> None:
-    """The main job: every figure with its data and manifest, and the verdict table."""
+    """The main job: every figure with its data and manifest, and the verdict table; then the
+    README's headline table from it (only when ``paper_figures/`` was drawn: no arguments)."""
     _replicate(session)
+    if not session.posargs:
+        session.run("python", "-m", "pisrl.experiments.report.headline", "--write")
 
 
 @nox.session(python=PYTHON)
 def smoke(session: nox.Session) -> None:
-    """The figures pipeline with ``--profile smoke``: small and quick, for CI."""
+    """The figures pipeline with ``--profile smoke``: small and quick, for CI; then a check that
+    its verdict table has every row the README's headline table reads (but the goal rows, named
+    after the paper's budgets)."""
     _replicate(session, "--profile", "smoke")
+    if not session.posargs:
+        csv = Path(".pisrl-cache") / "figures-smoke" / "replication.csv"
+        session.run(
+            "python", "-m", "pisrl.experiments.report.headline", "--missing", "--csv", str(csv),
+            "--ignore", "beyond.goal.*",
+        )  # fmt: skip
 
 
 @nox.session(python=PYTHON)
