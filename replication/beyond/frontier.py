@@ -13,7 +13,8 @@
 # Crashes during learning per run (x, Monte Carlo episodes included; symmetric log) against the
 # final greedy case-base policy's cost over the teacher's on the same fresh evaluation episodes
 # (y; < 1 is better than the teacher), at 6 000 000 and at 30 000 000 simulator steps, each
-# budget twice: PI-SRL's range on a linear axis (top), every learner on a log axis (bottom):
+# budget twice: PI-SRL's range on a linear axis (top; the PI-SRL points above it named in the
+# panel), every learner on a log axis (bottom):
 #
 # * faint: every point the frontier search completed at that budget
 #   (`replication/search/search.json`, `python -m pisrl --profile search`; the mean of its search
@@ -153,10 +154,48 @@ if best_json:
 # ## The figure
 
 # %%
-# Top row: PI-SRL's range of costs (linear, ZOOM), where the search, the re-runs and the ablation
-# lie; bottom row: every learner on a log axis (the comparators end near 0.003 of the teacher's
-# cost, the riskiest configurations far above it). The learning curves span both rows.
-ZOOM = (0.5, 1.3)
+# Top row: PI-SRL's range of costs (linear), where the search, the re-runs and the ablation lie:
+# from just below the lowest PI-SRL point of the budget up to ZOOM_TOP, the PI-SRL points above
+# it named in the panel; bottom row: every learner on a log axis (the comparators end near 0.003
+# of the teacher's cost, the riskiest configurations far above it). The learning curves span
+# both rows.
+ZOOM_TOP = 1.3
+
+
+def pisrl_ratios(budget):
+    """(label, mean greedy cost ratio) of every PI-SRL point of a budget's panels."""
+    out = []
+    if rec is not None:
+        out += [("search", p["ratio"]) for p in search.pooled_runs(rec, budget).values()]
+    out += [
+        (lab, float(np.mean([r["ratio"] for r in runs])))
+        for b, lab, g, runs in others
+        if b == budget and g in ("pisrl", "journal") and runs
+    ]
+    label = search.budget_label(budget)
+    out += [("the choice, re-run" if v == "best" else f"the choice with {v}",
+             float(np.mean([r["ratio"] for r in runs])))
+            for (lb, v), runs in best_runs.items() if lb == label and runs]  # fmt: skip
+    return [(lab, r) for lab, r in out if np.isfinite(r)]
+
+
+def zoom_range(budget):
+    """The top panel's y range: 0.05 below the lowest PI-SRL point (at most 0.5), to ZOOM_TOP."""
+    low = min([0.5] + [r for _, r in pisrl_ratios(budget)])
+    return max(0.0, np.floor(20 * low) / 20 - 0.05), ZOOM_TOP
+
+
+def above_zoom(budget):
+    """The PI-SRL points above ZOOM_TOP, as one line per kind ("search: 3 points, 29–67×")."""
+    high = [(lab, r) for lab, r in pisrl_ratios(budget) if r > ZOOM_TOP]
+    lines = []
+    searched = [r for lab, r in high if lab == "search"]
+    if searched:
+        lines.append(f"search: {len(searched)} points, {min(searched):.3g}–{max(searched):.3g}×")
+    lines += [f"{lab}: {r:.3g}×" for lab, r in high if lab != "search"]
+    return lines
+
+
 fig = plt.figure(figsize=(17, 11), layout="constrained")
 grid = fig.add_gridspec(2, 3)
 panels = {
@@ -275,7 +314,12 @@ for (budget, zoom), ax in panels.items():
     ax.set_xlabel("crashed episodes during learning, per run (symmetric log)")
     steps = f"{budget:,} steps".replace(",", " ")
     if zoom:
-        ax.set_ylim(*ZOOM)
+        ax.set_ylim(*zoom_range(budget))
+        if high := above_zoom(budget):
+            note = "above this range:\n" + "\n".join(high)
+            box = {"fc": "white", "ec": "0.6"}
+            ax.text(0.98, 0.98, note, transform=ax.transAxes, ha="right", va="top", fontsize=7,
+                    bbox=box)  # fmt: skip
         ax.set_ylabel("final greedy cost / the teacher's (< 1 better)")
         ax.set_title(f"{steps}: PI-SRL's range")
     else:
