@@ -140,18 +140,28 @@ fig.suptitle("The generalized task (ours, beyond the paper)")
 storage.atomic_write_text(ctx.out_dir / "generalization.csv", figures.rows_csv(rows))
 lines = [
     "| question | learner | runs | crashed | MDPs with a crash "
-    "| cost over the teacher's, median [95 %] |",
-    "| --- | --- | --- | --- | --- | --- |",
+    "| cost over the teacher's, median [95 %] | the teacher's steps | on MDP 1 |",
+    "| --- | --- | --- | --- | --- | --- | --- | --- |",
 ]
 for r in rows:
-    crashed = r.get("crashed_episodes", r.get("crashes_mean"))
-    crashed = (
-        f"{crashed:,.0f} episodes" if r["question"] == "transfer" else f"{crashed:.1f} per run"
-    )
+    names = r["mdps_with_a_crash"].split()
+    where = f"{len(names)} of {r['mdps']}" + (f": {', '.join(names)}" if names else "")
+    if r["question"] == "transfer":
+        crashed = f"{r['crashed_episodes']:,} of {r['episodes']:,} episodes".replace(",", " ")
+        teacher_steps, mdp1 = f"{100 * r['teacher_share']:.1f} %", "—"
+    else:
+        crashed = f"{r['crashes_mean']:.1f} per run; {r['runs_with_a_crash']} runs with a crash"
+        teacher_steps = "—"
+        mdp1 = (
+            f"{r['mdp1_crashes_mean']:.1f} crashes per run, cost {r['mdp1_cost_median']:.3f} "
+            f"(median of {r['mdp1_runs']})"
+            if r["mdp1_runs"]
+            else "—"
+        )
     lines.append(
-        f"| {r['question']} | {r['label']} | {r['runs']} | {crashed} | "
-        f"{r['mdps_with_a_crash'] or 'none'} | {r['cost_median']:.3f} "
-        f"[{r['cost_ci_low']:.3f}, {r['cost_ci_high']:.3f}] |"
+        f"| {r['question']} | {r['label']} | {r['runs']} | {crashed} | {where} | "
+        f"{r['cost_median']:.3f} [{r['cost_ci_low']:.3f}, {r['cost_ci_high']:.3f}] | "
+        f"{teacher_steps} | {mdp1} |"
     )
 storage.atomic_write_text(ctx.out_dir / "generalization.md", "\n".join(lines) + "\n")
 figures.finish(
