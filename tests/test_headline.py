@@ -64,6 +64,8 @@ def test_write_replaces_only_the_block_and_check_sees_a_stale_one(tmp_path):
     assert headline.main([*args, "--missing", "--ignore", "*"]) == 0
 
 
-def test_a_readme_without_the_markers_is_a_clear_error():
+def test_a_readme_without_the_markers_or_a_missing_table_is_a_clear_error(tmp_path, capsys):
     with pytest.raises(ValueError, match="no headline block"):
         headline.readme_block("# a README\n")
+    assert headline.main(["--check", "--csv", str(tmp_path / "none.csv")]) == 2
+    assert "no verdict table at" in capsys.readouterr().err

@@ -39,7 +39,6 @@ from pathlib import Path
 from pisrl.experiments import storage
 from pisrl.experiments.report import rules
 
-ROOT = Path(__file__).resolve().parents[3]
 BEGIN = (
     "<!-- headline: generated from paper_figures/replication.csv by "
     "`python -m pisrl.experiments.report.headline --write`; do not edit by hand -->"
@@ -268,8 +267,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     p = argparse.ArgumentParser(
         prog="python -m pisrl.experiments.report.headline", description=__doc__.splitlines()[0]
     )
-    p.add_argument("--csv", type=Path, default=ROOT / "paper_figures" / "replication.csv")
-    p.add_argument("--readme", type=Path, default=ROOT / "README.md")
+    # Paths from the repository root, where the pipeline runs too.
+    p.add_argument("--csv", type=Path, default=Path("paper_figures") / "replication.csv")
+    p.add_argument("--readme", type=Path, default=Path("README.md"))
     mode = p.add_mutually_exclusive_group()
     mode.add_argument("--write", action="store_true", help="rewrite the README's block")
     mode.add_argument("--check", action="store_true", help="exit 1 when the block is stale")
@@ -284,6 +284,17 @@ def main(argv: Sequence[str] | None = None) -> int:
         help="with --missing: row ids not to require (repeatable)",
     )
     opts = p.parse_args(argv)
+    try:
+        return _run(opts)
+    except (OSError, ValueError) as err:
+        print(f"headline: {err}", file=sys.stderr)
+        return 2
+
+
+def _run(opts: argparse.Namespace) -> int:
+    """:func:`main` once its arguments are parsed."""
+    if not opts.csv.is_file():
+        raise FileNotFoundError(f"no verdict table at {opts.csv}; draw it first (nox -s figures)")
     rows = read_rows(opts.csv)
     if opts.missing:
         wanted = dict.fromkeys(i for e in ENTRIES for i in row_ids(e))
