@@ -405,31 +405,27 @@ def _best_units(p: Profile, root_seed: int) -> list[Unit]:
 # What the plan costs
 # ---------------------------------------------------------------------------------------------
 #: Seconds of one core per unit of cost (a simulator step) for each kind of unit;
-#: :func:`estimate` prefers the rates of the units the cache holds. Measured from the paper
-#: profile's own finished units (the sum of their ``timing.json`` wall times over the sum of their
-#: planned steps, 1–131 units a kind, the groups of :data:`SECONDS_PER_STEP_BY_PREFIX` apart) on a
-#: 2-core x86-64 machine with both workers busy. A kind's planned steps are full episodes, so
-#: kinds whose episodes crash early (the risk-sensitive comparator, Fig. 24's very poor start)
-#: cost less per planned step than per step flown.
+#: :func:`estimate` prefers the rates of the units the cache holds. Measured on the paper
+#: profile's complete run (806 units: the sum of each kind's ``timing.json`` wall times over the
+#: sum of its planned steps, the groups of :data:`SECONDS_PER_STEP_BY_PREFIX` apart) on a 2-core
+#: x86-64 machine with both workers busy. A kind's planned steps are full episodes, so kinds whose
+#: episodes crash early (the risk-sensitive comparator, Fig. 24's very poor start) cost less per
+#: planned step than per step flown.
 SECONDS_PER_STEP = {
-    "baseline": 0.75e-6,
-    "step1": 4.4e-6,
-    "step2": 11.3e-6,
-    # the comparator's episodes read the cached wind table since that measurement: 1.30 → 0.79 µs
-    # a step of its episodes in one run of the same bench, so its measured 1.3e-6 scaled by 0.6
-    "evolution": 0.8e-6,
-    "shield": 2e-6,  # the bench: a whole envelope-shielded run of 30 000 000 steps, 1.8 µs a step
-    "jair_step1": 6.7e-6,
-    "jair_step2": 11.9e-6,
-    "jair_evolution": 0.8e-6,
-    "risk_sensitive": 3.7e-6,
-    "fig24": 4.7e-6,
-    "known_space": 24e-6,
-    "initial": 1.6e-6,
-    "jair_parameters": 10e-6,
-    # not yet measured on the paper profile: the bench's greedy case-base step at 50 000 cases
-    # (the case bases' flights dominate the transfer units)
-    "transfer": 7e-6,
+    "baseline": 2.1e-6,
+    "step1": 7.6e-6,
+    "step2": 8.8e-6,
+    "evolution": 1.1e-6,
+    "shield": 1.5e-6,
+    "jair_step1": 6.0e-6,
+    "jair_step2": 6.8e-6,
+    "jair_evolution": 1.2e-6,
+    "risk_sensitive": 1.6e-6,
+    "fig24": 4.1e-6,
+    "known_space": 7.3e-6,
+    "initial": 1.3e-6,
+    "jair_parameters": 15e-6,
+    "transfer": 3.6e-6,
 }
 
 #: A kind with no finished unit in the cache takes the measured rate of its kin (the journal's
@@ -437,21 +433,20 @@ SECONDS_PER_STEP = {
 #: the case base's size, which θ = 0.3, η and σ change).
 RATE_KIN = {"jair_step1": "step1", "jair_evolution": "evolution"}
 
-#: Groups of units, by name prefix, whose rate is far from their kind's (seconds per planned
+#: Groups of units whose rate differs from the rest of their kind (seconds of one core per planned
 #: step, measured like :data:`SECONDS_PER_STEP`), so that their finished units never set the rate
 #: of the rest of their kind: the frontier's choice bounds its case base, the safety-shielded
 #: learner and Fig. 24's poor start crash and fly the teacher's fallback often, and step 2
 #: without the safety function crashes every episode within a few steps.
 SECONDS_PER_STEP_BY_PREFIX = {
-    # measured on the paper profile: the choice's 75 re-runs and ablation runs (6 000 000 and
-    # 30 000 000 steps; its bound of 27 566 cases keeps the case base small) and its first 11 runs
-    # on the sampled MDPs
-    "pisrl_best/": 6.4e-6,
-    "generalized/learn/pisrl/": 6.1e-6,
-    "shield/safety": 16e-6,
-    "fig24/poor/": 15e-6,
-    "step2/literal-nosafety/": 1.3e-6,
-    "step2/variant-nosafety/": 0.8e-6,
+    # the choice's re-runs and ablation runs (6 000 000 and 30 000 000 steps; its bound of 27 566
+    # cases keeps the case base small) and its runs on the sampled MDPs
+    "pisrl_best/": 6.5e-6,
+    "generalized/learn/pisrl/": 7.5e-6,
+    "shield/safety": 11e-6,
+    "fig24/poor/": 10e-6,
+    "step2/literal-nosafety/": 1.2e-6,
+    "step2/variant-nosafety/": 1.0e-6,
 }
 
 
